@@ -1,0 +1,361 @@
+"""Correlation of manipulability measures with power (paper section 3.2, eq. 24, Tables 2, 5).
+
+Pure numpy/scipy. Rule for degenerate data: a part of a signal is "flat" when
+max - min <= 1e-13 * max|x| (it differs only by rounding noise). A flat part gives cc = 0,
+and a flat window gives variance, skewness and excess kurtosis 0 (the last two are 0/0
+there); never NaN and never a warning.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.stats
+from numpy.lib.stride_tricks import sliding_window_view
+
+from .errors import InputError
+
+#: The paper's Table 2: sign of the relation between each MPE measure and power consumption.
+PAPER_TABLE2: dict[str, int] = dict(yoshikawa=+1, condition=-1, isotropy=+1, eccentricity=-1)
+
+_FLAT_RTOL = 1e-13
+_MOMENTS = ("mean", "variance", "skewness", "excess_kurtosis")
+
+
+def _vector(x: object, name: str, finite: bool = True) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1 or a.size == 0:
+        raise InputError(f"expected a non-empty 1-D array for {name}, got shape {a.shape}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if finite and bad.size:
+        raise InputError(f"{name} has {bad.size} non-finite samples (first at index {bad[0]})")
+    return a
+
+
+def _pair(pe: object, pc: object, what: str = "", finite: bool = True) -> tuple[np.ndarray, ...]:
+    a, b = np.asarray(pe, dtype=float), np.asarray(pc, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or a.size == 0:
+        raise InputError(f"{what}expected 1-D arrays of equal length, got {a.shape} and {b.shape}")
+    return _vector(a, "pe", finite), _vector(b, "pc", finite)
+
+
+def _check(n: int, window: int, step: int, max_lag: int = 0) -> None:
+    for name, v, low in (("window", window, 1), ("step", step, 1), ("max_lag", max_lag, 0)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
+            raise InputError(f"{name} must be an integer >= {low}, got {v!r}")
+    if window > n:
+        raise InputError(f"window ({window} samples) is larger than the signal ({n} samples)")
+    if max_lag >= window:
+        raise InputError(f"max_lag ({max_lag}) must be smaller than the window ({window})")
+
+
+def _number(name: str, v: object, zero_ok: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not v >= 0 or v == math.inf:
+        raise InputError(f"{name} must be a finite number >= 0, got {v!r}")
+    if v == 0 and not zero_ok:
+        raise InputError(f"{name} must be a finite number > 0, got {v!r}")
+    return float(v)
+
+
+def _flat(x: np.ndarray) -> np.ndarray:
+    """True per row (last axis) where the values are equal up to rounding noise."""
+    return np.ptp(x, axis=-1) <= _FLAT_RTOL * np.max(np.abs(x), axis=-1)
+
+
+def _pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Eq. 24 at lag 0 along the last axis, with the means and stds of ``a`` and ``b``."""
+    ac = a - a.mean(axis=-1, keepdims=True)
+    bc = b - b.mean(axis=-1, keepdims=True)
+    num = np.mean(ac * bc, axis=-1)
+    den = np.sqrt(np.mean(ac * ac, axis=-1)) * np.sqrt(np.mean(bc * bc, axis=-1))
+    ok = ~(_flat(a) | _flat(b)) & (den > 0)
+    return np.clip(np.divide(num, den, out=np.zeros_like(num), where=ok), -1.0, 1.0)
+
+
+def _lagged(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """cc per row of ``a``, ``b`` (last axis is time) for lags -max_lag..max_lag."""
+    lags, n = np.arange(-max_lag, max_lag + 1), a.shape[-1]
+    cc = np.empty((*a.shape[:-1], lags.size))
+    for k, tau in enumerate(lags):
+        i0, i1 = max(0, -tau), n - max(0, tau)  # pairs (a_i, b_{i+tau}), i0 <= i < i1
+        cc[..., k] = _pearson(a[..., i0:i1], b[..., i0 + tau : i1 + tau])
+    return lags, cc
+
+
+def lagged_correlation(pe: object, pc: object, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-correlation coefficient of eq. 24 for integer lags -max_lag..max_lag.
+
+    cc(tau) pairs pe_i with pc_{i+tau}: a positive lag means pc follows (lags behind) pe.
+    Unlike the paper's 1/N over the full window, each cc(tau) uses only the overlapping pairs,
+    with the means and standard deviations of those overlapping parts (the Pearson coefficient
+    of the overlap), so a signal against a shifted copy of itself gives exactly 1 at the
+    shift. A flat overlapping part gives cc = 0.
+
+    Args:
+        pe: Measure signal (PE), 1-D, finite.
+        pc: Power signal (PC), same length.
+        max_lag: Largest |lag| in samples, 0 <= max_lag < len(pe).
+
+    Returns:
+        ``(lags, cc)``, each of length 2 * max_lag + 1, cc in [-1, 1].
+
+    Raises:
+        InputError: Bad shapes, non-finite values or max_lag.
+    """
+    a, b = _pair(pe, pc)
+    _check(a.size, a.size, 1, max_lag)
+    return _lagged(a, b, max_lag)
+
+
+@dataclass(frozen=True)
+class WindowedCorrelation:
+    """Eq. 24 over sliding windows (paper section 3.2).
+
+    Attributes:
+        starts: Start index of each window.
+        lags: Integer lags in samples.
+        cc: Coefficient per window and lag, shape (n_windows, n_lags).
+        best_lag: Per window, the lag of max |cc| (ties go to the lag nearest 0).
+        best_cc: Per window, the signed cc at ``best_lag``.
+        lag: The single lag maximising the mean over windows of |cc|.
+        mean_cc: Mean over windows of the signed cc at ``lag`` (the paper reports 0.882).
+    """
+
+    starts: np.ndarray
+    lags: np.ndarray
+    cc: np.ndarray
+    best_lag: np.ndarray
+    best_cc: np.ndarray
+    lag: int
+    mean_cc: float
+
+
+def _summarise(starts: np.ndarray, lags: np.ndarray, cc: np.ndarray) -> WindowedCorrelation:
+    order = np.argsort(np.abs(lags), kind="stable")  # ties go to the lag nearest 0
+    best = order[np.argmax(np.abs(cc[:, order]), axis=1)]
+    k = int(order[np.argmax(np.abs(cc[:, order]).mean(axis=0))])
+    best_cc, mean_cc = cc[np.arange(len(cc)), best], float(cc[:, k].mean())
+    return WindowedCorrelation(starts, lags, cc, lags[best], best_cc, int(lags[k]), mean_cc)
+
+
+def _views(x: np.ndarray, window: int, step: int) -> np.ndarray:
+    return sliding_window_view(x, window)[::step]
+
+
+def windowed_cross_correlation(
+    pe: object, pc: object, window: int, step: int, max_lag: int
+) -> WindowedCorrelation:
+    """Eq. 24 in windows of ``window`` samples every ``step`` samples (paper section 3.2).
+
+    Within each window the lagged correlation of :func:`lagged_correlation` is computed, with
+    pc taken from the same window (the overlap shrinks as |lag| grows).
+
+    Raises:
+        InputError: Bad shapes, non-finite values, window > len, max_lag >= window, step < 1.
+    """
+    a, b = _pair(pe, pc)
+    _check(a.size, window, step, max_lag)
+    lags, cc = _lagged(_views(a, window, step), _views(b, window, step), max_lag)
+    return _summarise(np.arange(0, a.size - window + 1, step), lags, cc)
+
+
+@dataclass(frozen=True)
+class Moments:
+    """Population (biased) moments per window: the stationarity check of the paper's Table 5.
+
+    The paper's Table 5 swaps the names of its 3rd and 4th moments (its "kurtosis (third
+    moment)" formula is the skewness, its "skewness (fourth moment)" the excess kurtosis);
+    the names here follow the formulas. Flat windows give variance, skewness and excess
+    kurtosis 0 by the module's rule.
+
+    Attributes:
+        starts: Start index of each window.
+        mean, variance: sigma_1 = mean(x), sigma_2 = mean(d^2) with d = x - sigma_1.
+        skewness, excess_kurtosis: mean(d^3) / sigma_2^1.5, mean(d^4) / sigma_2^2 - 3.
+    """
+
+    starts: np.ndarray
+    mean: np.ndarray
+    variance: np.ndarray
+    skewness: np.ndarray
+    excess_kurtosis: np.ndarray
+
+
+def _moments(w: np.ndarray) -> tuple[np.ndarray, ...]:
+    mean = w.mean(axis=-1)
+    d = w - mean[..., None]
+    top = np.max(np.abs(d), axis=-1)
+    ok = ~_flat(w) & (top > 0)
+    top = np.where(ok, top, 1.0)
+    u = d / top[..., None]  # in [-1, 1]: m2**2 cannot underflow for tiny signals
+    m2, m3, m4 = (np.where(ok, np.mean(u**k, axis=-1), 0.0) for k in (2, 3, 4))
+    skew = np.divide(m3, m2**1.5, out=np.zeros_like(m3), where=ok)
+    kurt = np.divide(m4, m2**2, out=np.full_like(m4, 3.0), where=ok) - 3.0
+    return mean, m2 * top**2, skew, kurt
+
+
+def windowed_moments(x: object, window: int, step: int) -> Moments:
+    """Table 5 moments (population, biased) in windows of ``window`` every ``step`` samples.
+
+    Raises:
+        InputError: ``x`` not 1-D or not finite, window > len(x), step < 1.
+    """
+    a = _vector(x, "x")
+    _check(a.size, window, step)
+    return Moments(np.arange(0, a.size - window + 1, step), *_moments(_views(a, window, step)))
+
+
+@dataclass(frozen=True)
+class CorrelationRow:
+    """One measure against total pump power; ``sign`` (Spearman) beside the paper's Table 2.
+
+    ``pearson`` and ``spearman`` are None for a flat signal, ``cc_*`` None when no window is
+    free of non-finite samples; ``n_excluded`` counts the non-finite samples left out.
+    """
+
+    measure: str
+    pearson: float | None
+    spearman: float | None
+    cc_mean: float | None
+    cc_lag: int | None
+    cc_lag_s: float | None
+    sign: int
+    paper_sign: int | None
+    agrees: bool | None
+    n_excluded: int = 0
+
+    def as_dict(self) -> dict:
+        """The row as a plain dict (JSON-serialisable)."""
+        return asdict(self)
+
+
+def _paper_sign(name: str) -> int | None:
+    prefix = next((p for p in ("mpe_nl_", "mpe_") if name.startswith(p)), None)
+    return None if prefix is None else PAPER_TABLE2.get(name[len(prefix) :])
+
+
+def correlation_table(
+    columns: Mapping[str, np.ndarray],
+    power: np.ndarray,
+    rate: float,
+    window: int,
+    step: int,
+    max_lag: int,
+) -> list[CorrelationRow]:
+    """Pearson, Spearman and windowed eq. 24 of each column against pump power (Table 2).
+
+    Non-finite samples of a column (inf at singular samples) are excluded: Pearson and
+    Spearman use the finite pairs, the windowed cc only the windows free of them.
+    """
+    p, rate = _vector(power, "power"), _number("rate", rate)
+    _check(p.size, window, step, max_lag)
+    rows = []
+    for name, col in columns.items():
+        x, _ = _pair(col, p, f"column {name!r}: ", finite=False)
+        ok = np.isfinite(x)
+        flat = ok.sum() < 2 or bool(_flat(x[ok]) or _flat(p[ok]))
+        r = None if flat else float(scipy.stats.pearsonr(x[ok], p[ok])[0])
+        rho = None if flat else float(scipy.stats.spearmanr(x[ok], p[ok])[0])
+        keep = _views(ok, window, step).all(axis=1)
+        cc_mean = lag = None
+        if keep.any():
+            lags, cc = _lagged(
+                _views(x, window, step)[keep], _views(p, window, step)[keep], max_lag
+            )
+            res = _summarise(np.flatnonzero(keep) * step, lags, cc)
+            cc_mean, lag = res.mean_cc, res.lag
+        sign = 0 if rho is None or abs(rho) < 1e-12 else int(np.sign(rho))
+        paper = _paper_sign(name)
+        agrees = None if paper is None or rho is None else sign == paper
+        lag_s = None if lag is None else lag / rate
+        rows.append(
+            CorrelationRow(name, r, rho, cc_mean, lag, lag_s, sign, paper, agrees, int((~ok).sum()))
+        )
+    return rows
+
+
+def _plain(v: object) -> object:
+    """numpy scalars to Python, NaN and inf to None (JSON-safe)."""
+    v = v.item() if isinstance(v, np.generic) else v
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def _ranges(x: np.ndarray, window: int, step: int) -> dict[str, list]:
+    """[min, max] over the finite windows of each Table 5 moment."""
+    w = _views(x, window, step)[_views(np.isfinite(x), window, step).all(axis=1)]
+    stats = _moments(w) if len(w) else [None] * 4
+    return {
+        k: [None, None] if s is None else [_plain(s.min()), _plain(s.max())]
+        for k, s in zip(_MOMENTS, stats, strict=True)
+    }
+
+
+def analyse(
+    columns: Mapping[str, np.ndarray],
+    power: np.ndarray,
+    rate: float,
+    window_s: float = 2.0,
+    step_s: float = 1.0,
+    max_lag_s: float = 0.5,
+) -> dict:
+    """Correlation table (eq. 24), Table 2 check and Table 5 moments as a JSON-safe dict.
+
+    Seconds become samples; the window is clamped to the signal length and max_lag to
+    window - 1. Moments of "power" and each "mpe_*" column are summarised as [min, max] over
+    the windows free of non-finite samples ([None, None] if there are none).
+    """
+    p, rate = _vector(power, "power"), _number("rate", rate)
+    window = min(max(1, round(_number("window_s", window_s) * rate)), p.size)
+    step = max(1, round(_number("step_s", step_s) * rate))
+    max_lag = min(round(_number("max_lag_s", max_lag_s, zero_ok=True) * rate), window - 1)
+    rows = correlation_table(columns, p, rate, window, step, max_lag)
+    found = {r.measure: r for r in rows}
+    table2 = []
+    for m, paper in PAPER_TABLE2.items():
+        entry: dict = {"measure": m, "paper_sign": paper}
+        for kind, col in (("linear", f"mpe_{m}"), ("nonlinear", f"mpe_nl_{m}")):
+            row = found.get(col)
+            entry[f"found_sign_{kind}"] = None if row is None else row.sign
+            entry[f"agrees_{kind}"] = None if row is None else row.agrees
+        table2.append(entry)
+    signals = {"power": p} | {k: v for k, v in columns.items() if k.startswith("mpe_")}
+    moments = {name: _ranges(_vector(v, name, False), window, step) for name, v in signals.items()}
+    info = {"rate": rate, "window_s": window_s, "step_s": step_s, "max_lag_s": max_lag_s}
+    info |= {"window": window, "step": step, "max_lag": max_lag, "n_samples": p.size}
+    return {
+        "window": {k: _plain(v) for k, v in info.items()},
+        "correlations": [{k: _plain(v) for k, v in r.as_dict().items()} for r in rows],
+        "table2": table2,
+        "moments": moments,
+    }
+
+
+def _fmt(v: object) -> str:
+    if v is None or isinstance(v, bool):
+        return {None: "-", True: "yes", False: "no"}[v]
+    return f"{v:+.3f}" if isinstance(v, float) else f"{v:+d}" if v else "0"
+
+
+def _grid(rows: list[tuple[str, ...]]) -> list[str]:
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    cells = [
+        [r[0].ljust(widths[0]), *(c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True))]
+        for r in rows
+    ]
+    return ["  ".join(c).rstrip() for c in cells]
+
+
+def format_table(analysis: dict) -> str:
+    """Plain-text table of :func:`analyse` output, then the paper's Table 2 beside the data."""
+    keys = ("pearson", "spearman", "cc_mean", "cc_lag_s", "sign", "paper_sign", "agrees")
+    head = ("measure", "Pearson", "Spearman", "cc mean", "lag [s]", "sign", "paper sign", "agrees")
+    body = [(r["measure"], *(_fmt(r[k]) for k in keys)) for r in analysis["correlations"]]
+    t2_head = ("Table 2 (MPE)", "paper", "found (lin)", "found (nl)", "agrees (lin)", "agrees (nl)")
+    t2_keys = ("paper_sign", "found_sign_linear", "found_sign_nonlinear")
+    t2_keys += ("agrees_linear", "agrees_nonlinear")
+    t2 = [(r["measure"], *(_fmt(r[k]) for k in t2_keys)) for r in analysis["table2"]]
+    return "\n".join([*_grid([head, *body]), "", *_grid([t2_head, *t2])]) + "\n"

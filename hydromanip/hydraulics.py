@@ -1,0 +1,140 @@
+"""Valve-controlled cylinders, quasistatic (DESIGN.md "Hydraulics"): chamber pressures, flows,
+powers, the Bernoulli term and the linear and nonlinear power maps K_L and K (eqs. 8-19)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arm import Arm
+
+#: Relative slack on the pressure bounds, for round-off only [-].
+PRESSURE_RTOL = 1e-9
+
+
+def motion_direction(v: np.ndarray) -> np.ndarray:
+    """+1 for extension, -1 for retraction, per sample and actuator, shape of ``v`` (N, n).
+
+    Where v = 0 the direction is undefined; the rule is: keep the last direction of motion;
+    before the first motion, take the first direction of motion; an actuator that never moves
+    counts as extending.
+    """
+    s = np.sign(v)
+    moving = s != 0
+    idx = np.where(moving, np.arange(len(v))[:, None], -1)
+    last = np.maximum.accumulate(idx, axis=0)
+    first = np.argmax(moving, axis=0)
+    src = np.where(last >= 0, last, first[None, :])
+    d = np.take_along_axis(s, src, axis=0)
+    return np.where(d == 0, 1.0, d)
+
+
+def chamber_pressures(F, direction, cap_area, annulus_area, p_s: float, p_t: float):
+    """Chamber pressures pA (cap side), pB (rod side) [Pa] of a symmetric 4-way valve with
+    matched orifices that delivers force ``F`` [N] (DESIGN.md "Hydraulics").
+
+    Extension: (p_s - pA) = r^2 (pB - p_t); retraction: (p_s - pB) = (pA - p_t) / r^2, with
+    r = A_A / A_B and F = pA A_A - pB A_B in both cases.
+    """
+    A_A, A_B = cap_area, annulus_area
+    r2 = (A_A / A_B) ** 2
+    pB_ext = (A_A * p_s + A_A * r2 * p_t - F) / (A_A * r2 + A_B)
+    pA_ext = p_s - r2 * (pB_ext - p_t)
+    pA_ret = (F + A_B * p_s + A_B * p_t / r2) / (A_A + A_B / r2)
+    pB_ret = p_s - (pA_ret - p_t) / r2
+    ext = direction > 0
+    return np.where(ext, pA_ext, pA_ret), np.where(ext, pB_ext, pB_ret)
+
+
+@dataclass(frozen=True)
+class Hydraulics:
+    """Hydraulic state at every sample, shape (N, n) each.
+
+    Attributes:
+        direction: +1 extension, -1 retraction (see :func:`motion_direction`).
+        pA: Cap-side pressure [Pa].
+        pB: Rod-side pressure [Pa].
+        Q: Inlet flow [m^3/s], >= 0 (A_A v into the cap side, A_B |v| into the rod side).
+        A_in: Inlet area for the current direction [m^2].
+        p_in: Inlet chamber pressure [Pa].
+        P_mech: Mechanical power F v [W].
+        P_hyd: Hydraulic power at the inlet p_in Q [W].
+        P_pump: Pump power p_s Q [W] (constant-pressure supply).
+        K_b: Bernoulli coefficient for the inlet side [Pa s^2/m^2] (eqs. 8-11).
+        pressure_ok: p_t <= pA, pB <= p_s (else saturation or cavitation).
+    """
+
+    direction: np.ndarray
+    pA: np.ndarray
+    pB: np.ndarray
+    Q: np.ndarray
+    A_in: np.ndarray
+    p_in: np.ndarray
+    P_mech: np.ndarray
+    P_hyd: np.ndarray
+    P_pump: np.ndarray
+    K_b: np.ndarray
+    pressure_ok: np.ndarray
+
+    @property
+    def valve_loss(self) -> np.ndarray:
+        """Pump minus mechanical power [W]; >= 0 wherever the pressures are feasible."""
+        return self.P_pump - self.P_mech
+
+
+def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray) -> Hydraulics:
+    """Pressures, flows and powers of every actuator for forces ``F`` [N] and rod velocities
+    ``v`` [m/s], each of shape (N, n)."""
+    c = arm.circuit
+    p_s, p_t = c.supply_pressure, c.tank_pressure
+    direction = motion_direction(v)
+    pA, pB = chamber_pressures(F, direction, arm.cap_area, arm.annulus_area, p_s, p_t)
+    ext = direction > 0
+    A_in = np.where(ext, arm.cap_area, arm.annulus_area)
+    kb_cap, kb_rod = arm.bernoulli
+    Q = A_in * np.abs(v)
+    p_in = np.where(ext, pA, pB)
+    slack = PRESSURE_RTOL * p_s
+    lo, hi = np.minimum(pA, pB), np.maximum(pA, pB)
+    return Hydraulics(
+        direction=direction,
+        pA=pA,
+        pB=pB,
+        Q=Q,
+        A_in=A_in,
+        p_in=p_in,
+        P_mech=F * v,
+        P_hyd=p_in * Q,
+        P_pump=p_s * Q,
+        K_b=np.where(ext, kb_cap, kb_rod),
+        pressure_ok=(lo >= p_t - slack) & (hi <= p_s + slack),
+    )
+
+
+def power_pressure(arm: Arm, hyd: Hydraulics, variant: str = "supply") -> np.ndarray:
+    """P_p of eqs. 12-19 [Pa], shape (N, n): the supply pressure (default; then K_L dq is the
+    signed pump power per actuator) or the computed inlet chamber pressure ("chamber")."""
+    if variant == "supply":
+        return np.full_like(hyd.p_in, arm.circuit.supply_pressure)
+    if variant == "chamber":
+        return hyd.p_in
+    from .errors import ConfigError
+
+    raise ConfigError(f"power pressure {variant!r} is not one of: supply, chamber")
+
+
+def power_maps(D: np.ndarray, hyd: Hydraulics, P_p: np.ndarray, v: np.ndarray):
+    """The linear and nonlinear power maps (eqs. 16-19, with the piston area kept):
+
+    K_L = diag(P_p A_in) D and K = diag(A_in (P_p + K_b v^2)) D, shapes (N, n, n) [W s/rad].
+    For the paper's arm D = diag(dL_i/dq_i), which gives DESIGN.md's diagonal forms.
+    """
+    lin = P_p * hyd.A_in
+    nonlin = hyd.A_in * (P_p + hyd.K_b * v**2)
+    return lin[..., None] * D, nonlin[..., None] * D
+
+
+def bernoulli_ratio(hyd: Hydraulics, P_p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """K_b v^2 / P_p [-]: how far the nonlinear power map is from the linear one."""
+    return hyd.K_b * v**2 / P_p

@@ -1,0 +1,150 @@
+"""The whole analysis of one path: trajectory -> kinematics -> dynamics -> hydraulics ->
+measures, gathered in one frozen :class:`Result`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arm import Arm
+from .dynamics import actuator_forces, joint_torques, rod_velocities
+from .feasibility import feasibility
+from .hydraulics import Hydraulics, bernoulli_ratio, hydraulics, power_maps, power_pressure
+from .kinematics import KinematicsBatch, evaluate
+from .measures import EllipsoidMeasures, ellipsoid_measures
+from .trajectory import Circle, JointTrajectory, track
+
+#: The four ellipsoids, as column prefixes: (mapping, kind).
+ELLIPSOIDS = ("mve", "mfe", "mpe", "mpe_nl")
+
+
+@dataclass(frozen=True)
+class Result:
+    """Everything computed along one path (arrays over N samples; n actuators).
+
+    Attributes:
+        arm: The arm.
+        circle: The path.
+        traj: Joint motion.
+        kin: Kinematics at each sample (x, J, L, D, pin positions).
+        tau: Joint torques [N m], (N, n).
+        F: Actuator forces [N], (N, n).
+        v: Rod velocities [m/s], (N, n).
+        hyd: Hydraulic state.
+        K_L: Linear power map [W s/rad], (N, n, n).
+        K: Nonlinear power map [W s/rad], (N, n, n).
+        measures: MVE, MFE, MPE, MPE-nonlinear measures by prefix.
+        det_J: Signed det J (square J), else sqrt(det J J^T), (N,).
+        det_KL: Signed det K_L, (N,).
+        feasible: Per-sample feasibility, (N,).
+        feasibility: Margins report (see :func:`hydromanip.feasibility.feasibility`).
+        kb_ratio: K_b v^2 / P_p, (N, n).
+        power_pressure: "supply" or "chamber" (the P_p variant).
+    """
+
+    arm: Arm
+    circle: Circle
+    traj: JointTrajectory
+    kin: KinematicsBatch
+    tau: np.ndarray
+    F: np.ndarray
+    v: np.ndarray
+    hyd: Hydraulics
+    K_L: np.ndarray
+    K: np.ndarray
+    measures: dict[str, EllipsoidMeasures]
+    det_J: np.ndarray
+    det_KL: np.ndarray
+    feasible: np.ndarray
+    feasibility: dict
+    kb_ratio: np.ndarray
+    power_pressure: str
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The timeseries columns of DESIGN.md "Interfaces", in file order, SI units."""
+        tr, kin, hyd = self.traj, self.kin, self.hyd
+        cols: dict[str, np.ndarray] = {"t": tr.t}
+
+        def numbered(prefix: str, arr: np.ndarray) -> None:
+            for i in range(arr.shape[1]):
+                cols[f"{prefix}{i + 1}"] = arr[:, i]
+
+        numbered("q", tr.q)
+        numbered("dq", tr.dq)
+        numbered("ddq", tr.ddq)
+        for k, axis in enumerate("xyz"):
+            cols[axis] = kin.x[:, k]
+        for k, axis in enumerate("xyz"):
+            cols[f"{axis}_ref"] = tr.x_ref[:, k]
+        numbered("tau", self.tau)
+        numbered("L", kin.L)
+        numbered("dLdq", kin.D[:, np.arange(self.arm.n), self.arm.joint_v])
+        numbered("v", self.v)
+        numbered("F", self.F)
+        numbered("pA", hyd.pA)
+        numbered("pB", hyd.pB)
+        numbered("Q", hyd.Q)
+        for name in ("P_mech", "P_hyd", "P_pump"):
+            numbered(name, getattr(hyd, name))
+        for name in ("P_mech", "P_hyd", "P_pump"):
+            cols[name] = getattr(hyd, name).sum(axis=1)
+        for prefix in ELLIPSOIDS:
+            cols.update(self.measures[prefix].as_columns(prefix))
+        cols["det_J"] = self.det_J
+        cols["det_KL"] = self.det_KL
+        cols["feasible"] = self.feasible.astype(int)
+        return cols
+
+
+def _det(M: np.ndarray) -> np.ndarray:
+    if M.shape[1] == M.shape[2]:
+        return np.linalg.det(M)
+    return np.sqrt(np.abs(np.linalg.det(M @ np.swapaxes(M, 1, 2))))
+
+
+def analyse_trajectory(
+    arm: Arm, circle: Circle, traj: JointTrajectory, power_pressure_variant: str = "supply"
+) -> Result:
+    """Kinematics, dynamics, hydraulics and measures of a given joint trajectory."""
+    kin = evaluate(arm, traj.q)
+    tau = joint_torques(arm, traj.q, traj.dq, traj.ddq)
+    F = actuator_forces(kin.D, tau)
+    v = rod_velocities(kin.D, traj.dq)
+    hyd = hydraulics(arm, F, v)
+    P_p = power_pressure(arm, hyd, power_pressure_variant)
+    K_L, K = power_maps(kin.D, hyd, P_p, v)
+    measures = {
+        "mve": ellipsoid_measures(kin.J, "velocity"),
+        "mfe": ellipsoid_measures(kin.J, "force"),
+        "mpe": ellipsoid_measures(K_L, "velocity"),
+        "mpe_nl": ellipsoid_measures(K, "velocity"),
+    }
+    feasible, report = feasibility(arm, traj.q, kin.L, hyd)
+    return Result(
+        arm=arm,
+        circle=circle,
+        traj=traj,
+        kin=kin,
+        tau=tau,
+        F=F,
+        v=v,
+        hyd=hyd,
+        K_L=K_L,
+        K=K,
+        measures=measures,
+        det_J=_det(kin.J),
+        det_KL=np.linalg.det(K_L),
+        feasible=feasible,
+        feasibility=report,
+        kb_ratio=bernoulli_ratio(hyd, P_p, v),
+        power_pressure=power_pressure_variant,
+    )
+
+
+def analyse_circle(
+    arm: Arm, circle: Circle | None = None, power_pressure_variant: str = "supply"
+) -> Result:
+    """Follow ``circle`` (default: DESIGN.md's) and analyse the motion."""
+    circle = circle or Circle()
+    return analyse_trajectory(arm, circle, track(arm, circle), power_pressure_variant)
