@@ -3,7 +3,7 @@ measures, gathered in one frozen :class:`Result`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -13,7 +13,7 @@ from .feasibility import feasibility
 from .hydraulics import Hydraulics, bernoulli_ratio, hydraulics, power_maps, power_pressure
 from .kinematics import KinematicsBatch, evaluate
 from .measures import EllipsoidMeasures, ellipsoid_measures
-from .trajectory import Circle, JointTrajectory, track
+from .trajectory import Circle, JointTrajectory, Task, track
 
 #: The four ellipsoids, as column prefixes: (mapping, kind).
 ELLIPSOIDS = ("mve", "mfe", "mpe", "mpe_nl")
@@ -107,7 +107,8 @@ def analyse_trajectory(
     arm: Arm, circle: Circle, traj: JointTrajectory, power_pressure_variant: str = "supply"
 ) -> Result:
     """Kinematics, dynamics, hydraulics and measures of a given joint trajectory."""
-    kin = evaluate(arm, traj.q)
+    kin = evaluate(arm, traj.q, traj.task.rows)
+    kin = replace(kin, J=kin.J * traj.task.weights[:, None])
     tau = joint_torques(arm, traj.q, traj.dq, traj.ddq)
     F = actuator_forces(kin.D, tau)
     v = rod_velocities(kin.D, traj.dq)
@@ -143,8 +144,12 @@ def analyse_trajectory(
 
 
 def analyse_circle(
-    arm: Arm, circle: Circle | None = None, power_pressure_variant: str = "supply"
+    arm: Arm,
+    circle: Circle | None = None,
+    power_pressure_variant: str = "supply",
+    task: Task | None = None,
 ) -> Result:
-    """Follow ``circle`` (default: DESIGN.md's) and analyse the motion."""
+    """Follow ``circle`` (default: DESIGN.md's) in the ``task`` space and analyse the motion."""
     circle = circle or Circle()
-    return analyse_trajectory(arm, circle, track(arm, circle), power_pressure_variant)
+    traj = track(arm, circle, task)
+    return analyse_trajectory(arm, circle, traj, power_pressure_variant)

@@ -7,11 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 from scipy.optimize import least_squares
 
 from .arm import Arm
 from .errors import ConfigError, TrajectoryError
-from .kinematics import ee_bias_acceleration, ee_position_jacobian
+from .kinematics import ee_bias_acceleration
 
 
 def _finite_vector(value, name: str) -> np.ndarray:
@@ -97,6 +98,39 @@ class Circle:
 
 
 @dataclass(frozen=True)
+class Task:
+    """The task space: which rows of the end effector's 6D velocity the path prescribes.
+
+    Attributes:
+        axes: Letters from x y z rx ry rz, e.g. "xyz" (position, the default), "xz" (a planar
+            arm moving in the x-z plane) or "xyzrxryrz" (full 6D: the orientation is held at
+            its initial value while the position follows the path).
+        length_scale: L [m] that turns the angular rows into velocities (L omega, [m/s]) so that
+            6D measures mix commensurate units; 1 m by default.
+    """
+
+    axes: str = "xyz"
+    length_scale: float = 1.0
+
+    def __post_init__(self):
+        _positive(self.length_scale, "length_scale", "[m]")
+        if len(set(self.rows)) != len(self.rows):
+            raise ConfigError(f"task axes {self.axes!r} repeat an axis")
+
+    @property
+    def rows(self) -> tuple[int, ...]:
+        """Rows of the LOCAL_WORLD_ALIGNED 6D frame Jacobian, in the order given."""
+        from .kinematics import task_rows
+
+        return task_rows(self.axes)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Row scale: 1 for linear rows, length_scale for angular rows."""
+        return np.array([1.0 if r < 3 else self.length_scale for r in self.rows])
+
+
+@dataclass(frozen=True)
 class JointTrajectory:
     """Joint motion along the path.
 
@@ -107,6 +141,8 @@ class JointTrajectory:
         ddq: Joint accelerations [rad/s^2], shape (N, nv), analytic (not finite differences).
         x_ref: Reference position [m], shape (N, 3).
         dx_ref: Reference velocity [m/s], shape (N, 3).
+        task: The task space followed.
+        damped: Samples where the rate solve was damped near a singularity, shape (N,).
     """
 
     t: np.ndarray
@@ -115,16 +151,96 @@ class JointTrajectory:
     ddq: np.ndarray
     x_ref: np.ndarray
     dx_ref: np.ndarray
+    task: Task = Task()
+    damped: np.ndarray | None = None
 
 
-def _rate(J: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Joint rates dq with J dq = b: exact solve for a square J, minimum norm otherwise."""
-    if J.shape[0] == J.shape[1]:
-        try:
-            return np.linalg.solve(J, b)
-        except np.linalg.LinAlgError:
-            pass
-    return np.linalg.lstsq(J, b, rcond=None)[0]
+#: Below this estimate of sigma_min / sigma_max of J the rate solve switches from LU to damped
+#: least squares.
+_DAMP_BELOW = 1e-4
+#: Largest damping lambda of the damped least squares, relative to the largest singular value.
+_DAMPING = 1e-3
+#: Null-space posture gain [1/s] of a redundant arm (pulls joints toward mid-range).
+_POSTURE_GAIN = 1.0
+
+_gesv = lapack.get_lapack_funcs("gesv", (np.zeros((2, 2)),))
+
+
+class _RateSolver:
+    """dq from J dq = b: LU for a well-conditioned square J; otherwise damped least squares
+    (the damping grows as the smallest singular value falls, Maciejewski & Klein) with, for a
+    redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null space."""
+
+    def __init__(self, arm: Arm):
+        lo, hi = arm.lower, arm.upper
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        self.mid = np.where(finite, (lo + hi) / 2, 0.0)
+        self.finite = finite if arm.model.nq == arm.model.nv else None
+        self.damped = False
+
+    def posture(self, q: np.ndarray) -> np.ndarray | None:
+        """The null-space preference k (q_mid - q) of a redundant arm (None: no preference)."""
+        if self.finite is None:
+            return None
+        return _POSTURE_GAIN * np.where(self.finite, self.mid - q, 0.0)
+
+    def __call__(self, J: np.ndarray, b: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """Solve J dq = b; for m < n add the projection of ``z`` on the null space of J."""
+        m, n = J.shape
+        if m == n:
+            lu, _, x, info = _gesv(J, b)
+            # The last pivot of partial-pivoting LU against the first: a cheap estimate of
+            # sigma_min / sigma_max (exact for triangular J, within a few x otherwise).
+            if info == 0 and abs(lu[-1, -1]) > _DAMP_BELOW * abs(lu[0, 0]):
+                self.damped = False
+                return x
+        U, s, Vt = np.linalg.svd(J, full_matrices=False)
+        self.damped = bool(m == n or s[-1] < _DAMP_BELOW * max(s[0], 1e-300))
+        lam2 = (_DAMPING * s[0]) ** 2 if self.damped else 0.0
+        dq = Vt.T @ ((s / (s**2 + lam2)) * (U.T @ b))
+        if m < n and z is not None:
+            dq += z - Vt.T @ (Vt @ z)
+        return dq
+
+
+class _EndEffector:
+    """Position [m], rotation and 6D LOCAL_WORLD_ALIGNED Jacobian of the end effector."""
+
+    def __init__(self, arm: Arm):
+        self.model, self.data = arm.model, arm.data
+        self.fid = arm.robot.ee_id
+        self.frame = self.model.frames[self.fid]
+
+    def __call__(self, q: np.ndarray):
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, _LWA)
+        oMf = self.data.oMi[self.frame.parentJoint] * self.frame.placement
+        return oMf.translation, oMf.rotation, J
+
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds):
+    """Closest approach of the end effector to ``x`` within the joint limits: (distance [m], q)."""
+    ee = _EndEffector(arm)
+    target = np.asarray(x, float)[pos]
+    sol = least_squares(
+        lambda q: ee(q)[0][pos] - target,
+        q0,
+        jac=lambda q: ee(q)[2][pos],
+        bounds=bounds,
+        xtol=1e-15,
+        ftol=1e-15,
+    )
+    return float(np.linalg.norm(sol.fun)), sol.x
+
+
+def _limits(arm: Arm):
+    lo, hi = arm.lower, arm.upper
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(finite, (lo + hi) / 2, 0.0)
+    bounds = (np.where(np.isfinite(lo), lo, -np.inf), np.where(np.isfinite(hi), hi, np.inf))
+    return finite, mid, bounds
 
 
 def initial_configuration(arm: Arm, x: np.ndarray, rows=(0, 1, 2), seed: int = 0) -> np.ndarray:
@@ -133,71 +249,150 @@ def initial_configuration(arm: Arm, x: np.ndarray, rows=(0, 1, 2), seed: int = 0
     Bounded least squares (scipy) from the middle of the joint ranges, then from seeded random
     starts. Raises TrajectoryError with the remaining distance if ``x`` cannot be reached.
     """
-    model = arm.model
-    lo, hi = arm.lower, arm.upper
-    finite = np.isfinite(lo) & np.isfinite(hi)
-    mid = np.where(finite, (lo + hi) / 2, 0.0)
-    bounds = (np.where(finite, lo, -np.inf), np.where(finite, hi, np.inf))
+    if arm.model.nq != arm.model.nv:
+        raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
+    finite, mid, bounds = _limits(arm)
+    pos = [r for r in rows if r < 3]
     rng = np.random.default_rng(seed)
-    target = np.asarray(x, float)[list(r for r in rows if r < 3)]
-    pos_rows = [r for r in rows if r < 3]
-
-    def residual(q):
-        return ee_position_jacobian(arm, q, pos_rows)[0][pos_rows] - target
-
-    def jac(q):
-        return ee_position_jacobian(arm, q, pos_rows)[1]
-
-    best = None
+    best = (np.inf, mid)
     for attempt in range(12):
-        start = mid if attempt == 0 else np.where(finite, rng.uniform(lo, hi), rng.uniform(-1, 1))
-        sol = least_squares(residual, start, jac=jac, bounds=bounds, xtol=1e-15, ftol=1e-15)
-        if best is None or sol.cost < best.cost:
-            best = sol
-        if np.linalg.norm(sol.fun) < 1e-10:
-            return sol.x
-    del model
+        start = mid if attempt == 0 else np.where(finite, rng.uniform(*bounds), rng.uniform(-3, 3))
+        dist, q = _reach_error(arm, x, start, pos, bounds)
+        best = min(best, (dist, q), key=lambda b: b[0])
+        if dist < 1e-10:
+            return q
     raise TrajectoryError(
-        f"the path point {np.round(x, 4).tolist()} m is {np.linalg.norm(best.fun):.4f} m outside "
-        "the workspace reachable within the joint limits; move --center or reduce --radius"
+        f"the path point {np.round(x, 4).tolist()} m is {best[0]:.4f} m outside the workspace "
+        "reachable within the joint limits; move --center or reduce --radius"
     )
 
 
-def track(
-    arm: Arm, circle: Circle, gain: float = 20.0, rows=(0, 1, 2), q0: np.ndarray | None = None
-) -> JointTrajectory:
-    """Follow ``circle`` by resolved-rate IK, dq = J^-1 (dx_ref + k (x_ref - x)), with RK4.
+def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) -> np.ndarray:
+    """Check that ``points`` evenly spaced points of the circle are reachable; return the
+    configuration at the start point.
 
-    Accelerations are the exact time derivative of that rate law:
-    ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq), with dJ dq from Pinocchio.
+    Raises:
+        TrajectoryError: Saying how far the farthest point lies outside the workspace.
+    """
+    pos = [r for r in rows if r < 3]
+    x = circle.reference(np.arange(points) * circle.period / points)[0]
+    q = initial_configuration(arm, x[0], rows)
+    q_start = q
+    _, _, bounds = _limits(arm)
+    worst = (0.0, 0)
+    for k in range(1, points):
+        dist, q_k = _reach_error(arm, x[k], q, pos, bounds)
+        if dist > 1e-9:  # a warm start can stall at a joint limit: try harder before judging
+            try:
+                q_k = initial_configuration(arm, x[k], rows)
+                dist = 0.0
+            except TrajectoryError as exc:
+                dist = float(str(exc).split(" m is ")[1].split(" m ")[0])
+        q = q_k
+        worst = max(worst, (dist, k))
+    if worst[0] > 1e-9:
+        k = worst[1]
+        raise TrajectoryError(
+            f"the circle leaves the workspace: its point at t = {k * circle.period / points:.3f} s "
+            f"({np.round(x[k], 4).tolist()} m) is {worst[0]:.4f} m outside the region reachable "
+            "within the joint limits; move --center or reduce --radius"
+        )
+    return q_start
+
+
+def _index(idx: list[int] | tuple[int, ...]):
+    """A slice for consecutive indices (cheaper to apply than a list), else the list."""
+    idx = list(idx)
+    if not idx:
+        return slice(0, 0)
+    if idx == list(range(idx[0], idx[-1] + 1)):
+        return slice(idx[0], idx[-1] + 1)
+    return idx
+
+
+def _check_task(arm: Arm, circle: Circle, task: Task) -> None:
+    rows, nv = task.rows, arm.model.nv
+    if len(rows) > nv:
+        raise TrajectoryError(
+            f"the task has {len(rows)} axes ({task.axes}) but the arm has only {nv} joints: it "
+            "cannot follow a general path; choose fewer --task-axes (e.g. xz for a planar arm)"
+        )
+    pos = {r for r in rows if r < 3}
+    if not pos:
+        raise ConfigError("the task needs at least one position axis (x, y or z) for the circle")
+    e1, e2 = circle.basis()
+    for r in {0, 1, 2} - pos:
+        if abs(e1[r]) > 1e-12 or abs(e2[r]) > 1e-12:
+            raise ConfigError(
+                f"the circle moves along {'xyz'[r]}, which is not a task axis ({task.axes}); "
+                "tilt it with --normal or add the axis to --task-axes"
+            )
+
+
+def track(
+    arm: Arm,
+    circle: Circle,
+    task: Task | None = None,
+    gain: float = 20.0,
+    q0: np.ndarray | None = None,
+) -> JointTrajectory:
+    """Follow ``circle`` by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
+
+    e is the position error x_ref - x on the position rows and, on angular rows, the
+    orientation error log3(R_0 R^T) against the start orientation R_0 (held constant).
+    Accelerations are the analytic derivative of the rate law,
+    ddq = J^+ (ddx_ref + k (dx_ref - J dq) - dJ dq) (exact for a square J; for a redundant arm
+    the null-space part is the posture term's -k_p N dq), with dJ dq from Pinocchio.
 
     Args:
         arm: The arm.
         circle: The path.
+        task: The task space (default: position x, y, z).
         gain: Feedback gain k [1/s] that pulls integration drift back onto the path.
-        rows: Task rows (position rows by default).
-        q0: Start configuration; default from :func:`initial_configuration`.
+        q0: Start configuration; default found by bounded least squares.
 
     Raises:
-        TrajectoryError: If the path leaves the reachable workspace.
+        TrajectoryError: The path leaves the reachable workspace (says how far), or the task
+            has more axes than the arm has joints.
     """
+    task = task or Task()
+    _check_task(arm, circle, task)
     model = arm.model
+    rows, w = _index(task.rows), task.weights
+    lin = [i for i, r in enumerate(task.rows) if r < 3]
+    ang = [i for i, r in enumerate(task.rows) if r >= 3]
+    m = len(task.rows)
+    ang_rows_list = [r - 3 for r in task.rows if r >= 3]
+    pos_rows = _index([r for r in task.rows if r < 3])
+    ang_rows = _index([r - 3 for r in task.rows if r >= 3])
+    lin, ang = _index(lin), _index(ang)
     t = circle.times()
-    h = 1.0 / circle.rate
-    x_ref, dx_ref, ddx_ref = circle.reference(t)
-    pos = [r for r in rows if r < 3]
-    if len(pos) != len(rows):
-        raise ConfigError("the circle task uses position axes only (x, y, z)")
-    q = initial_configuration(arm, x_ref[0], rows) if q0 is None else np.asarray(q0, float)
-
+    N, h = len(t), 1.0 / circle.rate
+    if q0 is None:
+        q0 = check_reachable(arm, circle, task.rows)
+    q = np.asarray(q0, float)
+    ee, solve = _EndEffector(arm), _RateSolver(arm)
+    R0 = ee(q)[1].copy()
     # The reference at every sample, the one after the last, and every half step, once.
-    N = len(t)
-    full = circle.reference(np.arange(N + 1) / circle.rate)[:2]
-    half = circle.reference(t + h / 2)[:2]
+    full = circle.reference(np.arange(N + 1) / circle.rate)
+    half = circle.reference(t + h / 2)
+
+    has_ang = len(ang_rows_list) > 0
+
+    def rhs(x, R, xr, dxr):
+        b = np.empty(m)
+        b[lin] = dxr[pos_rows] + gain * (xr[pos_rows] - x[pos_rows])
+        if ang != slice(0, 0):
+            b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
+        return b * w if has_ang else b
 
     def f(ref, k, qk):
-        x, J = ee_position_jacobian(arm, qk, pos)
-        return _rate(J, ref[1][k][pos] + gain * (ref[0][k][pos] - x[pos]))
+        x, R, J6 = ee(qk)
+        return solve(
+            J6[rows] * w[:, None] if has_ang else J6[rows],
+            rhs(x, R, ref[0][k], ref[1][k]),
+            solve.posture(qk),
+        )
 
     Q = np.empty((N, model.nq))
     for k in range(N):
@@ -207,20 +402,30 @@ def track(
         k3 = f(half, k, pin.integrate(model, q, k2 * h / 2))
         k4 = f(full, k + 1, pin.integrate(model, q, k3 * h))
         q = pin.integrate(model, q, (k1 + 2 * k2 + 2 * k3 + k4) * h / 6)
-    dQ = np.empty((N, model.nv))
-    ddQ = np.empty((N, model.nv))
-    err = np.empty(N)
+    dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
+    err, damped = np.empty(N), np.zeros(N, dtype=bool)
+    x_ref, dx_ref, ddx_ref = full[0][:N], full[1][:N], full[2][:N]
+    vel_ref, acc_ref = np.zeros((N, m)), np.zeros((N, m))
+    vel_ref[:, lin], acc_ref[:, lin] = dx_ref[:, pos_rows], ddx_ref[:, pos_rows]
     for k in range(N):
-        x, J = ee_position_jacobian(arm, Q[k], pos)
-        err[k] = np.linalg.norm(x - x_ref[k])
-        dQ[k] = _rate(J, dx_ref[k][pos] + gain * (x_ref[k][pos] - x[pos]))
-        bias = ee_bias_acceleration(arm, Q[k], dQ[k], pos)
-        ddQ[k] = _rate(J, ddx_ref[k][pos] + gain * (dx_ref[k][pos] - J @ dQ[k]) - bias)
+        x, R, J6 = ee(Q[k])
+        J = J6[rows] * w[:, None]
+        err[k] = np.linalg.norm((x - x_ref[k])[pos_rows])
+        dQ[k] = solve(J, rhs(x, R, x_ref[k], dx_ref[k]), solve.posture(Q[k]))
+        damped[k] = solve.damped
+        # d/dt of the rate law's right-hand side (exact on linear rows; on angular rows
+        # d/dt log3(R_0 R^T) = -omega at zero orientation error), minus the bias dJ dq.
+        bias = ee_bias_acceleration(arm, Q[k], dQ[k], task.rows) * w
+        db = w * acc_ref[k] + gain * (w * vel_ref[k] - J @ dQ[k])
+        z = None if solve.finite is None else -_POSTURE_GAIN * np.where(solve.finite, dQ[k], 0.0)
+        ddQ[k] = solve(J, db - bias, z)
     worst = int(np.argmax(err))
     if err[worst] > 1e-3:
         raise TrajectoryError(
             f"the arm cannot follow the circle: tracking error {err[worst]:.3g} m at "
-            f"t = {t[worst]:.3f} s (the path leaves the reachable workspace or crosses a "
-            "singularity); move --center or reduce --radius"
+            f"t = {t[worst]:.3f} s (the path crosses a singularity or a joint limit); "
+            "move --center or reduce --radius"
         )
-    return JointTrajectory(t=t, q=Q, dq=dQ, ddq=ddQ, x_ref=x_ref, dx_ref=dx_ref)
+    return JointTrajectory(
+        t=t, q=Q, dq=dQ, ddq=ddQ, x_ref=x_ref, dx_ref=dx_ref, task=task, damped=damped
+    )
