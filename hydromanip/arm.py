@@ -36,8 +36,8 @@ class Arm:
         annulus_area: A_B [m^2] (displacement for rotary), shape (n,).
         stroke: Stroke [m] (joint range [rad] for rotary), shape (n,).
         closed_length: Retracted length [m] (lower joint limit [rad] for rotary), shape (n,).
-        lower: Lower joint limits [rad or m], shape (nq,).
-        upper: Upper joint limits, shape (nq,).
+        lower: Lower joint limits [rad or m], shape (nq,); -inf where the URDF gives no range.
+        upper: Upper joint limits, shape (nq,); +inf where the URDF gives no range.
         data: Pinocchio scratch data for ``robot.model``, reused by every evaluation.
     """
 
@@ -110,6 +110,24 @@ def _default_rotary(robot: Robot, joint: str, circuit: Circuit) -> Rotary:
     )
 
 
+def _lock_off_chain_joints(robot: Robot) -> pin.Model:
+    """A copy of the model with the joints that cannot move the end effector (those off its
+    kinematic chain, e.g. the other finger of a gripper) locked at mid-range."""
+    model = robot.model
+    support = set(model.supports[model.frames[robot.ee_id].parentJoint])
+    locked = [j for j in range(1, model.njoints) if j not in support]
+    if not locked:
+        return pin.Model(model)
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    q_ref = np.where(np.isfinite(lo) & np.isfinite(hi) & (lo < hi), (lo + hi) / 2, 0.0)
+    names = ", ".join(model.names[j] for j in locked)
+    warnings.warn(
+        f"joint(s) {names} do not move the end effector {robot.ee_frame!r}: locked at mid-range",
+        stacklevel=3,
+    )
+    return pin.buildReducedModel(model, locked, q_ref)
+
+
 def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm:
     """Pair each moving joint of ``robot`` with its actuator from ``config``.
 
@@ -122,7 +140,8 @@ def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm
         ConfigError: A joint in the file that the model does not have, or a multi-DOF joint.
         FrameNotFoundError: A pin frame or link that does not exist (lists those that do).
     """
-    model = pin.Model(robot.model)
+    all_joints = robot.joint_names
+    model = _lock_off_chain_joints(robot)
     if not (np.isfinite(payload) and payload >= 0):
         raise ConfigError(f"payload must be a finite mass >= 0 kg, got {payload}")
     if payload:
@@ -130,8 +149,10 @@ def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm
     robot = Robot(model, robot.urdf, robot.source, robot.ee_frame, robot.package_dirs)
     joints = robot.joint_names
     by_joint = {a.joint: a for a in config.actuators}
-    for name in by_joint:
-        if name not in joints:
+    for name in list(by_joint):
+        if name in all_joints and name not in joints:
+            del by_joint[name]  # locked off the end effector's chain (warned above)
+        elif name not in joints:
             raise FrameNotFoundError(name, joints, what=f"{config.source}: joint")
     for name in joints:
         jmodel = model.joints[model.getJointId(name)]
@@ -156,6 +177,9 @@ def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm
     joint_v = np.array([model.joints[model.getJointId(j)].idx_v for j in joints])
     joint_q = np.array([model.joints[model.getJointId(j)].idx_q for j in joints])
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    # A URDF without a <limit> range (continuous joints, or lower = upper = 0) has no limits.
+    unlimited = lower >= upper
+    lower[unlimited], upper[unlimited] = -np.inf, np.inf
     for i, act in enumerate(acts):
         if isinstance(act, Cylinder):
             where = f"{config.source} actuator of {act.joint}"

@@ -59,10 +59,15 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         nargs=3,
         type=float,
         metavar=("X", "Y", "Z"),
-        default=(0.80, 0.0, 0.0),
-        help="circle centre [m] (default 0.80 0 0)",
+        help="circle centre [m] (default: 0.80 0 0 for the paper's arm; for other robots a "
+        "reachable, feasible centre found in the workspace)",
     )
-    p.add_argument("--radius", type=float, default=0.08, help="circle radius [m] (default 0.08)")
+    p.add_argument(
+        "--radius",
+        type=float,
+        help="circle radius [m] (default: 0.08 for the paper's arm; otherwise 8%% of the arm's "
+        "reach)",
+    )
     p.add_argument(
         "--normal",
         nargs=3,
@@ -78,6 +83,20 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         type=float,
         default=500.0,
         help="sampling rate [Hz] (default 500, the paper's 2 ms)",
+    )
+    p.add_argument(
+        "--task-axes",
+        default="xyz",
+        metavar="AXES",
+        help="task-space axes from x y z rx ry rz (default xyz; e.g. xz for a planar arm in the "
+        "x-z plane, xyzrxryrz for full 6D with the orientation held)",
+    )
+    p.add_argument(
+        "--length-scale",
+        type=float,
+        default=1.0,
+        help="length [m] that scales angular task rows so 6D measures mix commensurate units "
+        "(default 1)",
     )
     p.add_argument(
         "--payload", type=float, default=0.0, help="point mass at the end effector [kg] (default 0)"
@@ -106,24 +125,33 @@ def run(args: argparse.Namespace) -> int:
     from .arm import build_arm
     from .output import write_json, write_timeseries
     from .pipeline import analyse_circle
+    from .placement import place_circle
     from .plots import write_figures
     from .robot import DEFAULT_ACTUATORS, load_robot
     from .summary import format_summary, summarise
-    from .trajectory import Circle
+    from .trajectory import Circle, Task
 
     robot = load_robot(args.robot, args.ee, _xacro_args(args.xacro_arg))
     actuators = args.actuators or (DEFAULT_ACTUATORS if args.robot is None else None)
     config = load_actuators(actuators) if actuators else ActuatorConfig()
     arm = build_arm(robot, config, payload=args.payload)
+    task = Task(args.task_axes, args.length_scale)
     circle = Circle(
-        center=tuple(args.center),
-        radius=args.radius,
+        center=tuple(args.center) if args.center else Circle.center,
+        radius=args.radius if args.radius is not None else Circle.radius,
         normal=tuple(args.normal),
         period=args.period,
         laps=args.laps,
         rate=args.rate,
     )
-    result = analyse_circle(arm, circle, args.power_pressure)
+    placement = None
+    if args.center is None and args.robot is not None:
+        placement = place_circle(arm, circle, task, radius=args.radius)
+        circle = placement.circle
+        if not args.quiet:
+            c = ", ".join(f"{v:.3f}" for v in circle.center)
+            print(f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
+    result = analyse_circle(arm, circle, args.power_pressure, task)
     run_config = {
         "robot": robot.source,
         "actuators": config.source,
@@ -136,6 +164,9 @@ def run(args: argparse.Namespace) -> int:
         "rate_Hz": circle.rate,
         "payload_kg": args.payload,
         "power_pressure": args.power_pressure,
+        "task_axes": task.axes,
+        "length_scale_m": task.length_scale,
+        "placement": placement.as_dict() if placement else None,
     }
     summary = summarise(result, run_config)
     out: Path = args.out

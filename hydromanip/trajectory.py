@@ -12,7 +12,6 @@ from scipy.optimize import least_squares
 
 from .arm import Arm
 from .errors import ConfigError, TrajectoryError
-from .kinematics import ee_bias_acceleration
 
 
 def _finite_vector(value, name: str) -> np.ndarray:
@@ -59,7 +58,8 @@ class Circle:
         _positive(self.radius, "radius", "[m]")
         _positive(self.period, "period", "[s]")
         _positive(self.rate, "rate", "[Hz]")
-        if isinstance(self.laps, bool) or int(self.laps) != self.laps or self.laps < 1:
+        laps = self.laps
+        if isinstance(laps, bool) or not math.isfinite(laps) or int(laps) != laps or laps < 1:
             raise ConfigError(f"laps must be a whole number >= 1, got {self.laps}")
         if self.samples_per_lap < 4:
             raise ConfigError(
@@ -161,7 +161,7 @@ _DAMP_BELOW = 1e-4
 #: Largest damping lambda of the damped least squares, relative to the largest singular value.
 _DAMPING = 1e-3
 #: Null-space posture gain [1/s] of a redundant arm (pulls joints toward mid-range).
-_POSTURE_GAIN = 1.0
+_POSTURE_GAIN = 5.0
 
 _gesv = lapack.get_lapack_funcs("gesv", (np.zeros((2, 2)),))
 
@@ -252,11 +252,16 @@ def initial_configuration(arm: Arm, x: np.ndarray, rows=(0, 1, 2), seed: int = 0
     if arm.model.nq != arm.model.nv:
         raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
     finite, mid, bounds = _limits(arm)
+    lo, hi = arm.lower, arm.upper
     pos = [r for r in rows if r < 3]
     rng = np.random.default_rng(seed)
     best = (np.inf, mid)
     for attempt in range(12):
-        start = mid if attempt == 0 else np.where(finite, rng.uniform(*bounds), rng.uniform(-3, 3))
+        start = (
+            mid
+            if attempt == 0
+            else rng.uniform(np.where(finite, lo, -np.pi), np.where(finite, hi, np.pi))
+        )
         dist, q = _reach_error(arm, x, start, pos, bounds)
         best = min(best, (dist, q), key=lambda b: b[0])
         if dist < 1e-10:
@@ -298,6 +303,27 @@ def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) 
             "within the joint limits; move --center or reduce --radius"
         )
     return q_start
+
+
+def _rate_derivative(arm, q, dq, J, rows, w, b, db, z, dz, solve) -> np.ndarray:
+    """Exact time derivative of dq = J^+ b + (I - J^+ J) z for a full-row-rank J.
+
+    With dJ from Pinocchio: d(J^+) = -J^+ dJ J^+ + (I - J^+ J) dJ^T (J J^T)^-1, and
+    ddq = d(J^+) b + J^+ db + dN z + N dz, dN = -(d(J^+) J + J^+ dJ). For a square J this is
+    J^-1 (db - dJ dq). At damped (near-singular) samples the undamped formula's solve is damped.
+    """
+    model, data = arm.model, arm.data
+    pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+    dJ = pin.getFrameJacobianTimeVariation(model, data, arm.robot.ee_id, _LWA)[rows] * w[:, None]
+    m, n = J.shape
+    if m == n or z is None or solve.damped:
+        return solve(J, db - dJ @ dq, dz)
+    JJt = J @ J.T
+    Jp = np.linalg.solve(JJt, J).T
+    N = np.eye(n) - Jp @ J
+    dJp = -Jp @ dJ @ Jp + N @ np.linalg.solve(JJt, dJ).T
+    dN = -(dJp @ J + Jp @ dJ)
+    return dJp @ b + Jp @ db + dN @ z + N @ dz
 
 
 def _index(idx: list[int] | tuple[int, ...]):
@@ -394,14 +420,22 @@ def track(
             solve.posture(qk),
         )
 
-    Q = np.empty((N, model.nq))
-    for k in range(N):
-        Q[k] = q
+    def step(k, q):
         k1 = f(full, k, q)
         k2 = f(half, k, pin.integrate(model, q, k1 * h / 2))
         k3 = f(half, k, pin.integrate(model, q, k2 * h / 2))
         k4 = f(full, k + 1, pin.integrate(model, q, k3 * h))
-        q = pin.integrate(model, q, (k1 + 2 * k2 + 2 * k3 + k4) * h / 6)
+        return pin.integrate(model, q, (k1 + 2 * k2 + 2 * k3 + k4) * h / 6)
+
+    if m < model.nv:
+        # A redundant arm's null-space posture settles over a first, unrecorded lap, so the
+        # recorded laps are periodic (and the net mechanical work over them vanishes).
+        for k in range(circle.samples_per_lap):
+            q = step(k, q)
+    Q = np.empty((N, model.nq))
+    for k in range(N):
+        Q[k] = q
+        q = step(k, q)
     dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
     err, damped = np.empty(N), np.zeros(N, dtype=bool)
     x_ref, dx_ref, ddx_ref = full[0][:N], full[1][:N], full[2][:N]
@@ -411,14 +445,15 @@ def track(
         x, R, J6 = ee(Q[k])
         J = J6[rows] * w[:, None]
         err[k] = np.linalg.norm((x - x_ref[k])[pos_rows])
-        dQ[k] = solve(J, rhs(x, R, x_ref[k], dx_ref[k]), solve.posture(Q[k]))
+        b = rhs(x, R, x_ref[k], dx_ref[k])
+        z = solve.posture(Q[k])
+        dQ[k] = solve(J, b, z)
         damped[k] = solve.damped
         # d/dt of the rate law's right-hand side (exact on linear rows; on angular rows
-        # d/dt log3(R_0 R^T) = -omega at zero orientation error), minus the bias dJ dq.
-        bias = ee_bias_acceleration(arm, Q[k], dQ[k], task.rows) * w
+        # d/dt log3(R_0 R^T) = -omega at zero orientation error) and of the posture term.
         db = w * acc_ref[k] + gain * (w * vel_ref[k] - J @ dQ[k])
-        z = None if solve.finite is None else -_POSTURE_GAIN * np.where(solve.finite, dQ[k], 0.0)
-        ddQ[k] = solve(J, db - bias, z)
+        dz = None if z is None else -_POSTURE_GAIN * np.where(solve.finite, dQ[k], 0.0)
+        ddQ[k] = _rate_derivative(arm, Q[k], dQ[k], J, rows, w, b, db, z, dz, solve)
     worst = int(np.argmax(err))
     if err[worst] > 1e-3:
         raise TrajectoryError(
