@@ -171,11 +171,11 @@ class _RateSolver:
     (the damping grows as the smallest singular value falls, Maciejewski & Klein) with, for a
     redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null space."""
 
-    def __init__(self, arm: Arm):
+    def __init__(self, arm: Arm, redundant: bool):
         lo, hi = arm.lower, arm.upper
         finite = np.isfinite(lo) & np.isfinite(hi)
         self.mid = np.where(finite, (lo + hi) / 2, 0.0)
-        self.finite = finite if arm.model.nq == arm.model.nv else None
+        self.finite = finite if redundant and arm.model.nq == arm.model.nv else None
         self.damped = False
 
     def posture(self, q: np.ndarray) -> np.ndarray | None:
@@ -211,9 +211,13 @@ class _EndEffector:
         self.fid = arm.robot.ee_id
         self.frame = self.model.frames[self.fid]
 
-    def __call__(self, q: np.ndarray):
+    def __call__(self, q: np.ndarray, rotation: bool = True):
+        """(x, R, J); R is None unless ``rotation``."""
         J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, _LWA)
-        oMf = self.data.oMi[self.frame.parentJoint] * self.frame.placement
+        oMi = self.data.oMi[self.frame.parentJoint]
+        if not rotation:
+            return oMi.act(self.frame.placement.translation), None, J
+        oMf = oMi * self.frame.placement
         return oMf.translation, oMf.rotation, J
 
 
@@ -305,7 +309,7 @@ def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) 
     return q_start
 
 
-def _rate_derivative(arm, q, dq, J, rows, w, b, db, z, dz, solve) -> np.ndarray:
+def _rate_derivative(arm, fid, q, dq, J, rows, w, b, db, z, dz, solve) -> np.ndarray:
     """Exact time derivative of dq = J^+ b + (I - J^+ J) z for a full-row-rank J.
 
     With dJ from Pinocchio: d(J^+) = -J^+ dJ J^+ + (I - J^+ J) dJ^T (J J^T)^-1, and
@@ -314,7 +318,7 @@ def _rate_derivative(arm, q, dq, J, rows, w, b, db, z, dz, solve) -> np.ndarray:
     """
     model, data = arm.model, arm.data
     pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-    dJ = pin.getFrameJacobianTimeVariation(model, data, arm.robot.ee_id, _LWA)[rows] * w[:, None]
+    dJ = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[rows] * w[:, None]
     m, n = J.shape
     if m == n or z is None or solve.damped:
         return solve(J, db - dJ @ dq, dz)
@@ -397,28 +401,26 @@ def track(
     if q0 is None:
         q0 = check_reachable(arm, circle, task.rows)
     q = np.asarray(q0, float)
-    ee, solve = _EndEffector(arm), _RateSolver(arm)
+    ee, solve = _EndEffector(arm), _RateSolver(arm, redundant=m < model.nv)
     R0 = ee(q)[1].copy()
     # The reference at every sample, the one after the last, and every half step, once.
     full = circle.reference(np.arange(N + 1) / circle.rate)
     half = circle.reference(t + h / 2)
-
     has_ang = len(ang_rows_list) > 0
 
     def rhs(x, R, xr, dxr):
+        """Right-hand side b of J dq = b: feedforward plus feedback, weighted rows."""
+        if not has_ang:
+            return dxr[pos_rows] + gain * (xr[pos_rows] - x[pos_rows])
         b = np.empty(m)
         b[lin] = dxr[pos_rows] + gain * (xr[pos_rows] - x[pos_rows])
-        if ang != slice(0, 0):
-            b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
-        return b * w if has_ang else b
+        b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
+        return b * w
 
     def f(ref, k, qk):
-        x, R, J6 = ee(qk)
-        return solve(
-            J6[rows] * w[:, None] if has_ang else J6[rows],
-            rhs(x, R, ref[0][k], ref[1][k]),
-            solve.posture(qk),
-        )
+        x, R, J6 = ee(qk, has_ang)
+        J = J6[rows] * w[:, None] if has_ang else J6[rows]
+        return solve(J, rhs(x, R, ref[0][k], ref[1][k]), solve.posture(qk))
 
     def step(k, q):
         k1 = f(full, k, q)
@@ -442,7 +444,7 @@ def track(
     vel_ref, acc_ref = np.zeros((N, m)), np.zeros((N, m))
     vel_ref[:, lin], acc_ref[:, lin] = dx_ref[:, pos_rows], ddx_ref[:, pos_rows]
     for k in range(N):
-        x, R, J6 = ee(Q[k])
+        x, R, J6 = ee(Q[k], has_ang)
         J = J6[rows] * w[:, None]
         err[k] = np.linalg.norm((x - x_ref[k])[pos_rows])
         b = rhs(x, R, x_ref[k], dx_ref[k])
@@ -453,7 +455,7 @@ def track(
         # d/dt log3(R_0 R^T) = -omega at zero orientation error) and of the posture term.
         db = w * acc_ref[k] + gain * (w * vel_ref[k] - J @ dQ[k])
         dz = None if z is None else -_POSTURE_GAIN * np.where(solve.finite, dQ[k], 0.0)
-        ddQ[k] = _rate_derivative(arm, Q[k], dQ[k], J, rows, w, b, db, z, dz, solve)
+        ddQ[k] = _rate_derivative(arm, ee.fid, Q[k], dQ[k], J, rows, w, b, db, z, dz, solve)
     worst = int(np.argmax(err))
     if err[worst] > 1e-3:
         raise TrajectoryError(
