@@ -4,17 +4,27 @@ Pure numpy/scipy. Rule for degenerate data: a part of a signal is "flat" when
 max - min <= 1e-13 * max|x| (it differs only by rounding noise). A flat part gives cc = 0,
 and a flat window gives variance, skewness and excess kurtosis 0 (the last two are 0/0
 there); never NaN and never a warning.
+
+Eq. 24 is computed for all lags at once (:func:`_lagged_fast`): per window, the cross sums
+sum_i pe_i pc_{i+tau} by zero-padded FFT (or multiplied out for short windows), the sums and
+sums of squares over each overlap from cumulative sums, all of the window centred and scaled
+so the sums are well conditioned, and Pearson per lag from those sums. A first-order bound
+of the rounding error is carried along; a cc whose bound exceeds 2e-13 (a spike or step
+outside the overlap, a very short overlap) is recomputed after trimming the window
+(:func:`_refine`) or directly, so every cc agrees with the direct per-lag Pearson of the
+overlap to 1e-12. Windows of all columns are batched, in blocks of bounded memory.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
-import scipy.stats
+import scipy.fft
 from numpy.lib.stride_tricks import sliding_window_view
 
 from .errors import InputError
@@ -66,24 +76,257 @@ def _flat(x: np.ndarray) -> np.ndarray:
     return np.ptp(x, axis=-1) <= _FLAT_RTOL * np.max(np.abs(x), axis=-1)
 
 
+def _centred(x: np.ndarray) -> np.ndarray:
+    """``x`` minus its mean along the last axis, scaled by a power of 2 into [-1, 1].
+
+    The mean is refined by a second pass (the rounding error of the first mean would
+    otherwise act as an offset and cost (error / std)^2 relative accuracy for data with a
+    large offset). The scaling is exact and keeps squares from underflowing; a constant
+    row gives 0.
+    """
+    d = x - x.mean(axis=-1, keepdims=True)
+    d -= d.mean(axis=-1, keepdims=True)
+    _, e = np.frexp(np.max(np.abs(d), axis=-1, keepdims=True))
+    return np.ldexp(d, -e)
+
+
 def _pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Eq. 24 at lag 0 along the last axis, with the means and stds of ``a`` and ``b``."""
-    ac = a - a.mean(axis=-1, keepdims=True)
-    bc = b - b.mean(axis=-1, keepdims=True)
-    num = np.mean(ac * bc, axis=-1)
-    den = np.sqrt(np.mean(ac * ac, axis=-1)) * np.sqrt(np.mean(bc * bc, axis=-1))
+    ac, bc = _centred(a), _centred(b)
+    num = np.sum(ac * bc, axis=-1)
+    den = np.sqrt(np.sum(ac * ac, axis=-1)) * np.sqrt(np.sum(bc * bc, axis=-1))
     ok = ~(_flat(a) | _flat(b)) & (den > 0)
     return np.clip(np.divide(num, den, out=np.zeros_like(num), where=ok), -1.0, 1.0)
 
 
+_U = np.finfo(float).eps / 2  # unit roundoff
+# Elementwise |error| of a length-N FFT correlation <= _FFT_ERR u log2(N) |a|_2 |b|_2: the worst
+# seen is 0.8 (smooth, coherent rows); the textbook bound of the 2-norm is about 20, so even
+# with it every accepted cc is within 4 * _FAST_TOL < 1e-12 of the direct value.
+_FFT_ERR = 5.0
+_DIRECT_MAX = 4096  # up to this many products per row, the cross sums are formed directly
+_FAST_TOL = 2e-13  # where the error bound of the fast path exceeds this, cc is recomputed
+_REFINE = 2  # passes of _refine before the direct computation
+_BLOCK = 1 << 18  # values per block of rows in the batched passes
+
+
+def _block(m: int) -> int:
+    return max(1, math.isqrt(m))
+
+
+def _cumsums(parts: list[np.ndarray]) -> list[np.ndarray]:
+    """Cumulative sums along axis 1, with a leading 0, of arrays of one shape (rows, m).
+
+    In blocks of about sqrt(m) terms (see :func:`_cumsum_error`), and along axis 0 of the
+    transpose, which numpy vectorises (much faster for many short rows).
+    """
+    r, m = parts[0].shape
+    b = _block(m)
+    nb = -(-m // b)
+    cols = len(parts) * r
+    yt = np.zeros((nb * b, cols))
+    for i, p in enumerate(parts):
+        yt[:m, i * r : (i + 1) * r] = p.T
+    inner = np.cumsum(yt.reshape(nb, b, cols), axis=1)
+    off = np.zeros((nb, cols))
+    np.cumsum(inner[:-1, -1], axis=0, out=off[1:])
+    inner += off[:, None]
+    out = np.zeros((m + 1, cols))
+    out[1:] = inner.reshape(nb * b, cols)[:m]
+    return [out[:, i * r : (i + 1) * r].T for i in range(len(parts))]
+
+
+def _cumsum_error(m: int) -> np.ndarray:
+    """Per partial sum of k = 0..m terms of :func:`_cumsums`: f, |error| <= f u sum|terms|.
+
+    min(k, block + k // block + 1), where a plain cumsum has k.
+    """
+    k, b = np.arange(m + 1), _block(m)
+    return np.minimum(k, b + k // b + 1)
+
+
+class _Side(NamedTuple):
+    """Per row and lag -m..m, the part of a row of pe or pc in the pairs (pe_i, pc_{i+tau}).
+
+    ``flat``: the flat rule of the part (from its raw max and min, exactly as :func:`_flat`);
+    ``s1``, ``s2``: the sums of the centred and scaled row ``u`` and of u^2 over the part;
+    ``d1``, ``d2``: first-order bounds of their rounding errors in units of u (unit
+    roundoff); ``t2``: the sum of u^2 over the whole row, shape (rows, 1).
+    """
+
+    u: np.ndarray
+    flat: np.ndarray
+    s1: np.ndarray
+    s2: np.ndarray
+    d1: np.ndarray
+    d2: np.ndarray
+    t2: np.ndarray
+
+
+def _side(x: np.ndarray, m: int, first: bool) -> _Side:
+    """:class:`_Side` of the rows of ``x``, pe if ``first`` else pc.
+
+    pe drops its first |tau| samples for tau < 0 and its last tau for tau > 0, pc the reverse.
+    """
+    w = x.shape[1]
+    u = _centred(x)
+
+    def per_lag(start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Per lag from values of x[k:] (``start``) and of x[:w - k] (``end``), k = 0..m."""
+        neg, pos = (start, end) if first else (end, start)
+        return np.hstack([neg[:, :0:-1], pos])
+
+    def kept(f: np.ufunc) -> np.ndarray:  # f over each part, exactly
+        start = np.hstack([x[:, :m], f.reduce(x[:, m:], axis=1, keepdims=True)])
+        end = np.hstack([f.reduce(x[:, : w - m], axis=1, keepdims=True), x[:, w - m :]])
+        start = f.accumulate(start[:, ::-1], axis=1)[:, ::-1]
+        return per_lag(start, f.accumulate(end, axis=1)[:, ::-1])
+
+    hi, lo = kept(np.maximum), kept(np.minimum)
+    flat = hi - lo <= _FLAT_RTOL * np.maximum(np.abs(hi), np.abs(lo))
+    # Sums over each part from sums over that part only (so a large value outside it costs
+    # no accuracy): the core x[m:] or x[:w - m] plus partial sums of the first or last m.
+    u2 = u * u
+    partial = _cumsums([v[:, :m][:, ::-1] for v in (u, u2)] + [v[:, w - m :] for v in (u, u2)])
+    s1, s2 = (
+        per_lag(
+            v[:, m:].sum(axis=1, keepdims=True) + ps[:, ::-1],
+            v[:, : w - m].sum(axis=1, keepdims=True) + pe[:, ::-1],
+        )
+        for v, ps, pe in zip((u, u2), partial[:2], partial[2:], strict=True)
+    )
+    # |error| <= c u sum|terms|: numpy's pairwise core sum (<= log2 w + 20), the blocked
+    # cumsum (_cumsum_error) and the final addition; sum|u| <= sqrt(n s2) over n terms.
+    c = math.log2(w) + 20.0 + float(_cumsum_error(m)[-1]) + 1.0
+    n = w - np.abs(np.arange(-m, m + 1))
+    return _Side(u, flat, s1, s2, c * np.sqrt(n * s2), c * s2, u2.sum(axis=1, keepdims=True))
+
+
+def _cross(u: np.ndarray, v: np.ndarray, iv: np.ndarray, m: int) -> tuple[np.ndarray, float]:
+    """sum_i u_i v_{i+tau} for tau = -m..m, rows u[r] and v[iv[r]], and its error factor c.
+
+    |error| <= c u |u|_2 |v|_2. Short rows are multiplied out directly (c = row length, the
+    bound of a plain dot product), longer ones by FFT (zero-padded, no wrap-around).
+    """
+    w = u.shape[1]
+    if w * (2 * m + 1) <= _DIRECT_MAX:
+        vp = np.pad(v[iv], ((0, 0), (m, m)))
+        return np.einsum("ri,rki->rk", u, sliding_window_view(vp, w, axis=1)), float(w)
+    n = scipy.fft.next_fast_len(w + m, real=True)
+    f = np.conj(scipy.fft.rfft(u, n, axis=1)) * scipy.fft.rfft(v, n, axis=1)[iv]
+    c = scipy.fft.irfft(f, n, axis=1)
+    return np.hstack([c[:, n - m :], c[:, : m + 1]]), _FFT_ERR * math.log2(n)
+
+
+def _lagged_fast(
+    a: np.ndarray, b: np.ndarray, ib: np.ndarray, m: int, depth: int = 0
+) -> np.ndarray:
+    """cc of the pairs of rows a[r], b[ib[r]] for lags -m..m, all lags at once.
+
+    Pearson per lag from sums over the overlap: cross sums by FFT (:func:`_cross`), sums and
+    sums of squares from cumulative sums, all of the centred and scaled rows so the sums are
+    well conditioned. A first-order rounding error bound is carried along; every cc whose
+    bound exceeds _FAST_TOL (an overlapping part much flatter than its window, or a short
+    overlap) is recomputed by :func:`_refine`.
+    """
+    w = a.shape[1]
+    tau = np.arange(-m, m + 1)
+    n = w - np.abs(tau)
+    pa, pb_rows = _side(a, m, True), _side(b, m, False)
+    pb = pb_rows._replace(**{k: getattr(pb_rows, k)[ib] for k in _Side._fields[1:]})
+    sa, sb = pa.s1, pb.s1
+    sab, c_ab = _cross(pa.u, pb_rows.u, ib, m)
+    cov = sab - sa * sb / n
+    va, vb = pa.s2 - sa * sa / n, pb.s2 - sb * sb / n
+    # Error bounds: d(s^2 / n) ~ 2 |s| ds / n, s^2 / n <= s2, and the final roundings.
+    dva = _U * (pa.d2 + 2 * np.abs(sa) * pa.d1 / n + 2 * pa.s2)
+    dvb = _U * (pb.d2 + 2 * np.abs(sb) * pb.d1 / n + 2 * pb.s2)
+    dcov = c_ab * np.sqrt(pa.t2 * pb.t2) + (np.abs(sb) * pa.d1 + np.abs(sa) * pb.d1) / n
+    dcov = _U * (dcov + 2 * (np.abs(sab) + np.abs(sa * sb) / n))
+    flat = pa.flat | pb.flat
+    good = ~flat & (va > 0) & (vb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = np.sqrt(np.where(good, va * vb, 1.0))
+        cc = np.where(good, cov / den, 0.0)
+        bound = dcov / den + np.abs(cc) * (dva / va + dvb / vb) / 2 + 8 * _U
+    cc = np.clip(cc, -1.0, 1.0)
+    rows, lags = np.nonzero(~flat & ~(good & (bound <= _FAST_TOL)))
+    if rows.size:
+        cc[rows, lags] = _refine(a, b, ib, m, rows, tau[lags], depth)
+    return cc
+
+
+def _refine(
+    a: np.ndarray,
+    b: np.ndarray,
+    ib: np.ndarray,
+    m: int,
+    rows: np.ndarray,
+    tau: np.ndarray,
+    depth: int,
+) -> np.ndarray:
+    """cc of the pairs a[rows[e]], b[ib[rows[e]]] at lags tau[e] the fast path could not vouch for.
+
+    Typically a large value (a spike, a step) lies outside the overlap but inside the window,
+    so the window's centring and scale do not suit the overlap. Per row and sign of the lag,
+    the samples outside every such overlap (the first or last k, k the smallest |lag|) are
+    set to the mean of the rest and the fast path is run again on the new rows; cc of lag 0
+    and whatever is still in doubt after _REFINE passes are computed directly.
+    """
+    w, out = a.shape[1], np.empty(tau.size)
+    idx = np.arange(w)
+    for sign in (-1, 1):
+        sel = np.flatnonzero(np.sign(tau) == sign) if depth < _REFINE else np.array([], int)
+        if not sel.size:
+            continue
+        r, inv = np.unique(rows[sel], return_inverse=True)
+        k = np.full(r.size, w)
+        np.minimum.at(k, inv, np.abs(tau[sel]))
+        # tau < 0 uses a[k:] and b[:w - k], tau > 0 a[:w - k] and b[k:]
+        head, tail = idx < k[:, None], idx >= w - k[:, None]
+        new = []
+        for x, drop in ((a[r], head if sign < 0 else tail), (b[ib[r]], tail if sign < 0 else head)):
+            fill = np.sum(np.where(drop, 0.0, x), axis=1, keepdims=True) / (w - k[:, None])
+            new.append(np.where(drop, fill, x))
+        cc = _lagged_fast(new[0], new[1], np.arange(r.size), m, depth + 1)
+        out[sel] = cc[inv, tau[sel] + m]
+    for t in np.unique(tau[np.sign(tau) == 0] if depth < _REFINE else tau):
+        sel = np.flatnonzero(tau == t)
+        i0, i1 = max(0, -t), w - max(0, t)  # pairs (a_i, b_{i+t}), i0 <= i < i1
+        out[sel] = _pearson(a[rows[sel], i0:i1], b[ib[rows[sel]], i0 + t : i1 + t])
+    return out
+
+
+def _blocks(rows: int, width: int) -> list[slice]:
+    """Blocks of rows of about _BLOCK values each (bounds the memory of the batched passes)."""
+    size = max(1, _BLOCK // max(1, width))
+    return [slice(i, min(rows, i + size)) for i in range(0, rows, size)]
+
+
+def _lagged_blocks(
+    a: np.ndarray, ia: tuple[np.ndarray, ...], b: np.ndarray, ib: np.ndarray, max_lag: int
+) -> Iterator[tuple[slice, np.ndarray]]:
+    """cc for lags -max_lag..max_lag of the pairs of windows a[ia][r], b[ib[r]], by blocks.
+
+    ``a`` has shape (..., window), ``ia`` one index array per leading axis, ``b`` has shape
+    (n_windows, window); views (e.g. from :func:`_views`) do, only blocks of rows are copied.
+    Yields (rows, cc of those rows); each window of ``b`` is prepared once per block,
+    however many rows pair with it.
+    """
+    w, n_lags = a.shape[-1], 2 * max_lag + 1
+    for s in _blocks(len(ib), w + n_lags):
+        ub, inv = np.unique(ib[s], return_inverse=True)
+        yield s, _lagged_fast(a[tuple(i[s] for i in ia)], b[ub], inv, max_lag)
+
+
 def _lagged(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
     """cc per row of ``a``, ``b`` (last axis is time) for lags -max_lag..max_lag."""
-    lags, n = np.arange(-max_lag, max_lag + 1), a.shape[-1]
-    cc = np.empty((*a.shape[:-1], lags.size))
-    for k, tau in enumerate(lags):
-        i0, i1 = max(0, -tau), n - max(0, tau)  # pairs (a_i, b_{i+tau}), i0 <= i < i1
-        cc[..., k] = _pearson(a[..., i0:i1], b[..., i0 + tau : i1 + tau])
-    return lags, cc
+    lags, w = np.arange(-max_lag, max_lag + 1), a.shape[-1]
+    rows = np.arange(math.prod(a.shape[:-1]))
+    cc = np.zeros((rows.size, lags.size))
+    for s, block in _lagged_blocks(a.reshape(-1, w), (rows,), b.reshape(-1, w), rows, max_lag):
+        cc[s] = block
+    return lags, cc.reshape(*a.shape[:-1], lags.size)
 
 
 def lagged_correlation(pe: object, pc: object, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
@@ -136,14 +379,24 @@ class WindowedCorrelation:
 
 def _summarise(starts: np.ndarray, lags: np.ndarray, cc: np.ndarray) -> WindowedCorrelation:
     order = np.argsort(np.abs(lags), kind="stable")  # ties go to the lag nearest 0
-    best = order[np.argmax(np.abs(cc[:, order]), axis=1)]
-    k = int(order[np.argmax(np.abs(cc[:, order]).mean(axis=0))])
+    mag = np.abs(cc[:, order])
+    best = order[np.argmax(mag, axis=1)]
+    k = int(order[np.argmax(mag.mean(axis=0))])
     best_cc, mean_cc = cc[np.arange(len(cc)), best], float(cc[:, k].mean())
     return WindowedCorrelation(starts, lags, cc, lags[best], best_cc, int(lags[k]), mean_cc)
 
 
 def _views(x: np.ndarray, window: int, step: int) -> np.ndarray:
-    return sliding_window_view(x, window)[::step]
+    """Windows along the last axis: shape (..., n_windows, window), no copy."""
+    return sliding_window_view(x, window, axis=-1)[..., ::step, :]
+
+
+def _clean(x: np.ndarray, window: int, step: int) -> np.ndarray:
+    """Per row of ``x`` (last axis is time), True for the windows free of non-finite values."""
+    bad = np.zeros((*x.shape[:-1], x.shape[-1] + 1), dtype=np.int64)
+    np.cumsum(~np.isfinite(x), axis=-1, out=bad[..., 1:])
+    starts = np.arange(0, x.shape[-1] - window + 1, step)
+    return bad[..., starts + window] == bad[..., starts]
 
 
 def windowed_cross_correlation(
@@ -192,7 +445,8 @@ def _moments(w: np.ndarray) -> tuple[np.ndarray, ...]:
     ok = ~_flat(w) & (top > 0)
     top = np.where(ok, top, 1.0)
     u = d / top[..., None]  # in [-1, 1]: m2**2 cannot underflow for tiny signals
-    m2, m3, m4 = (np.where(ok, np.mean(u**k, axis=-1), 0.0) for k in (2, 3, 4))
+    u2 = u * u
+    m2, m3, m4 = (np.where(ok, np.mean(v, axis=-1), 0.0) for v in (u2, u2 * u, u2 * u2))
     skew = np.divide(m3, m2**1.5, out=np.zeros_like(m3), where=ok)
     kurt = np.divide(m4, m2**2, out=np.full_like(m4, 3.0), where=ok) - 3.0
     return mean, m2 * top**2, skew, kurt
@@ -230,12 +484,29 @@ class CorrelationRow:
 
     def as_dict(self) -> dict:
         """The row as a plain dict (JSON-serialisable)."""
-        return asdict(self)
+        return {f.name: getattr(self, f.name) for f in fields(self)}  # as asdict(), faster
 
 
 def _paper_sign(name: str) -> int | None:
     prefix = next((p for p in ("mpe_nl_", "mpe_") if name.startswith(p)), None)
     return None if prefix is None else PAPER_TABLE2.get(name[len(prefix) :])
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    """1-based ranks, ties given their mean rank (as ``scipy.stats.rankdata``)."""
+    order = np.argsort(x)  # any order within ties: they all get the same rank
+    xs = x[order]
+    new = np.concatenate([[True], xs[1:] != xs[:-1]])
+    edge = np.append(np.flatnonzero(new), x.size)  # group g: sorted positions edge[g]..[g+1]-1
+    group = np.cumsum(new) - 1
+    ranks = np.empty(x.size)
+    ranks[order] = 0.5 * (edge[group] + edge[group + 1] + 1)
+    return ranks
+
+
+def _r(xc: np.ndarray, yc: np.ndarray) -> float:
+    """Pearson's r (as ``scipy.stats.pearsonr``) from :func:`_centred` finite, non-flat data."""
+    return float(np.clip(xc @ yc / math.sqrt((xc @ xc) * (yc @ yc)), -1.0, 1.0))
 
 
 def correlation_table(
@@ -253,28 +524,45 @@ def correlation_table(
     """
     p, rate = _vector(power, "power"), _number("rate", rate)
     _check(p.size, window, step, max_lag)
+    xs = {
+        name: _pair(col, p, f"column {name!r}: ", finite=False)[0] for name, col in columns.items()
+    }
+    x_all = np.array(list(xs.values())).reshape(len(xs), p.size)
+    finite, keep = np.isfinite(x_all), _clean(x_all, window, step)
+    # Mean over each column's windows of |cc| and cc per lag, summed block by block (all
+    # columns' windows batched; cc of all windows is never held at once).
+    col, win = np.nonzero(keep)  # ordered by column
+    lags = np.arange(-max_lag, max_lag + 1)
+    sums = np.zeros((2, len(xs), lags.size))
+    xv, pv = _views(x_all, window, step), _views(p, window, step)
+    for s, cc in _lagged_blocks(xv, (col, win), pv, win, max_lag):
+        c = col[s]
+        first = np.flatnonzero(np.concatenate([[True], c[1:] != c[:-1]]))
+        sums[0, c[first]] += np.add.reduceat(np.abs(cc), first, axis=0)
+        sums[1, c[first]] += np.add.reduceat(cc, first, axis=0)
+    n_kept = keep.sum(axis=1)
+    order = np.argsort(np.abs(lags), kind="stable")  # ties go to the lag nearest 0
+    p_all = _centred(p), _centred(_ranks(p))  # power and its ranks, for columns free of inf
     rows = []
-    for name, col in columns.items():
-        x, _ = _pair(col, p, f"column {name!r}: ", finite=False)
-        ok = np.isfinite(x)
-        flat = ok.sum() < 2 or bool(_flat(x[ok]) or _flat(p[ok]))
-        r = None if flat else float(scipy.stats.pearsonr(x[ok], p[ok])[0])
-        rho = None if flat else float(scipy.stats.spearmanr(x[ok], p[ok])[0])
-        keep = _views(ok, window, step).all(axis=1)
+    for (name, x), ok, n_win, (abs_sum, cc_sum) in zip(
+        xs.items(), finite, n_kept, sums.transpose(1, 0, 2), strict=True
+    ):
+        xf, pf = (x, p) if ok.all() else (x[ok], p[ok])
+        flat = xf.size < 2 or bool(_flat(xf) or _flat(pf))
+        r = rho = None
+        if not flat:
+            pc, pr = p_all if xf is x else (_centred(pf), _centred(_ranks(pf)))
+            r, rho = _r(_centred(xf), pc), _r(_centred(_ranks(xf)), pr)
         cc_mean = lag = None
-        if keep.any():
-            lags, cc = _lagged(
-                _views(x, window, step)[keep], _views(p, window, step)[keep], max_lag
-            )
-            res = _summarise(np.flatnonzero(keep) * step, lags, cc)
-            cc_mean, lag = res.mean_cc, res.lag
+        if n_win:  # as _summarise: the lag of the largest mean |cc|, and the mean cc there
+            k = int(order[np.argmax(abs_sum[order] / n_win)])
+            cc_mean, lag = float(cc_sum[k] / n_win), int(lags[k])
         sign = 0 if rho is None or abs(rho) < 1e-12 else int(np.sign(rho))
         paper = _paper_sign(name)
         agrees = None if paper is None or rho is None else sign == paper
         lag_s = None if lag is None else lag / rate
-        rows.append(
-            CorrelationRow(name, r, rho, cc_mean, lag, lag_s, sign, paper, agrees, int((~ok).sum()))
-        )
+        n_bad = int(ok.size - np.count_nonzero(ok))
+        rows.append(CorrelationRow(name, r, rho, cc_mean, lag, lag_s, sign, paper, agrees, n_bad))
     return rows
 
 
@@ -284,14 +572,24 @@ def _plain(v: object) -> object:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def _ranges(x: np.ndarray, window: int, step: int) -> dict[str, list]:
-    """[min, max] over the finite windows of each Table 5 moment."""
-    w = _views(x, window, step)[_views(np.isfinite(x), window, step).all(axis=1)]
-    stats = _moments(w) if len(w) else [None] * 4
-    return {
-        k: [None, None] if s is None else [_plain(s.min()), _plain(s.max())]
-        for k, s in zip(_MOMENTS, stats, strict=True)
-    }
+def _ranges(signals: Mapping[str, np.ndarray], window: int, step: int) -> dict[str, dict]:
+    """Per signal (all of one length), [min, max] over its finite windows of each moment."""
+    x = np.array(list(signals.values())).reshape(len(signals), -1)
+    keep = _clean(x, window, step)
+    sig, win = np.nonzero(keep)
+    xv = _views(x, window, step)
+    stats = np.zeros((4, sig.size))
+    for s in _blocks(sig.size, window):
+        stats[:, s] = _moments(xv[sig[s], win[s]])
+    out = {}
+    for name, part in zip(
+        signals, np.split(stats, np.cumsum(keep.sum(axis=1))[:-1], axis=1), strict=True
+    ):
+        out[name] = {
+            k: [_plain(v.min()), _plain(v.max())] if v.size else [None, None]
+            for k, v in zip(_MOMENTS, part, strict=True)
+        }
+    return out
 
 
 def analyse(
@@ -304,14 +602,16 @@ def analyse(
 ) -> dict:
     """Correlation table (eq. 24), Table 2 check and Table 5 moments as a JSON-safe dict.
 
-    Seconds become samples; the window is clamped to the signal length and max_lag to
-    window - 1. Moments of "power" and each "mpe_*" column are summarised as [min, max] over
-    the windows free of non-finite samples ([None, None] if there are none).
+    Seconds become samples; the window is clamped to the signal length and max_lag to a
+    quarter of the window, so every lag is judged on at least three quarters of the window
+    (a lag with a two-sample overlap would always score |cc| = 1). Moments of "power" and each
+    "mpe_*" column are summarised as [min, max] over the windows free of non-finite samples
+    ([None, None] if there are none).
     """
     p, rate = _vector(power, "power"), _number("rate", rate)
     window = min(max(1, round(_number("window_s", window_s) * rate)), p.size)
     step = max(1, round(_number("step_s", step_s) * rate))
-    max_lag = min(round(_number("max_lag_s", max_lag_s, zero_ok=True) * rate), window - 1)
+    max_lag = min(round(_number("max_lag_s", max_lag_s, zero_ok=True) * rate), window // 4)
     rows = correlation_table(columns, p, rate, window, step, max_lag)
     found = {r.measure: r for r in rows}
     table2 = []
@@ -323,7 +623,7 @@ def analyse(
             entry[f"agrees_{kind}"] = None if row is None else row.agrees
         table2.append(entry)
     signals = {"power": p} | {k: v for k, v in columns.items() if k.startswith("mpe_")}
-    moments = {name: _ranges(_vector(v, name, False), window, step) for name, v in signals.items()}
+    moments = _ranges({name: _vector(v, name, False) for name, v in signals.items()}, window, step)
     info = {"rate": rate, "window_s": window_s, "step_s": step_s, "max_lag_s": max_lag_s}
     info |= {"window": window, "step": step, "max_lag": max_lag, "n_samples": p.size}
     return {

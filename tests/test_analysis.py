@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from contextlib import nullcontext
+from fractions import Fraction
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -12,7 +15,9 @@ import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from numpy.lib.stride_tricks import sliding_window_view
 
+from hydromanip import analysis
 from hydromanip.analysis import (
     PAPER_TABLE2,
     CorrelationRow,
@@ -46,6 +51,77 @@ def _eq24_loop(pe: list[float], pc: list[float], tau: int) -> float:
     s_e = math.sqrt(sum((e - m_e) ** 2 for e, _ in pairs) / n)
     s_c = math.sqrt(sum((c - m_c) ** 2 for _, c in pairs) / n)
     return sum((e - m_e) * (c - m_c) for e, c in pairs) / n / (s_e * s_c)
+
+
+def _direct_flat(x: np.ndarray) -> np.ndarray:
+    """The module's documented flat rule: max - min <= 1e-13 * max|x|, per row."""
+    return np.ptp(x, axis=-1) <= 1e-13 * np.max(np.abs(x), axis=-1)
+
+
+def _direct_pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Eq. 24 at lag 0 along the last axis, computed directly (the previous module code).
+
+    Two refinements over that code, both about its own rounding error: the mean is refined
+    by a second pass (with one pass, its rounding error acts as an offset of the centred
+    data and costs (error / std)^2 relative accuracy: 3e-8 for 1e9 + 1e-3 noise), and the
+    centred data are scaled to max 1 (so squares of values below 1e-154 do not underflow).
+    """
+
+    def centred(x: np.ndarray) -> np.ndarray:
+        d = x - x.mean(axis=-1, keepdims=True)
+        d = d - d.mean(axis=-1, keepdims=True)
+        scale = np.max(np.abs(d), axis=-1, keepdims=True)
+        return d / np.where(scale > 0, scale, 1.0)
+
+    ac, bc = centred(a), centred(b)
+    num = np.sum(ac * bc, axis=-1)
+    den = np.sqrt(np.sum(ac * ac, axis=-1) * np.sum(bc * bc, axis=-1))
+    ok = ~(_direct_flat(a) | _direct_flat(b)) & (den > 0)
+    return np.clip(np.divide(num, den, out=np.zeros_like(num), where=ok), -1.0, 1.0)
+
+
+def _direct_lagged(pe: np.ndarray, pc: np.ndarray, max_lag: int) -> np.ndarray:
+    """The test oracle: cc[..., k] at lag k - max_lag, one direct Pearson pass per lag."""
+    lags, n = np.arange(-max_lag, max_lag + 1), pe.shape[-1]
+    cc = np.empty((*pe.shape[:-1], lags.size))
+    for k, tau in enumerate(lags):
+        i0, i1 = max(0, -tau), n - max(0, tau)  # pairs (pe_i, pc_{i+tau}), i0 <= i < i1
+        cc[..., k] = _direct_pearson(pe[..., i0:i1], pc[..., i0 + tau : i1 + tau])
+    return cc
+
+
+def _direct_windowed(pe, pc, window: int, step: int, max_lag: int) -> np.ndarray:
+    pe, pc = np.asarray(pe, dtype=float), np.asarray(pc, dtype=float)
+    views = [sliding_window_view(x, window)[::step] for x in (pe, pc)]
+    return _direct_lagged(*views, max_lag)
+
+
+def _eq24_exact(pe: np.ndarray, pc: np.ndarray, tau: int) -> float:
+    """Eq. 24 over the overlapping pairs in exact rational arithmetic (one rounding at the end)."""
+    pairs = [
+        (Fraction(pe[i]), Fraction(pc[i + tau])) for i in range(len(pe)) if 0 <= i + tau < len(pc)
+    ]
+    n = len(pairs)
+    m_e, m_c = sum(e for e, _ in pairs) / n, sum(c for _, c in pairs) / n
+    s_ec = sum((e - m_e) * (c - m_c) for e, c in pairs)
+    s_ee = sum((e - m_e) ** 2 for e, _ in pairs)
+    s_cc = sum((c - m_c) ** 2 for _, c in pairs)
+    return math.copysign(math.sqrt(s_ec**2 / (s_ee * s_cc)), s_ec)
+
+
+#: Module settings that force each way of computing eq. 24 (see analysis._lagged_fast).
+PATHS = {
+    "auto": {},
+    "fft": {"_DIRECT_MAX": 0},  # cross sums by FFT even for the shortest rows
+    "direct-cross": {"_DIRECT_MAX": 10**12},  # cross sums multiplied out
+    "refine": {"_FAST_TOL": 0.0},  # every cc through _refine's passes, then directly
+    "direct": {"_FAST_TOL": 0.0, "_REFINE": 0},  # every cc straight to the direct fallback
+}
+
+
+def _path(name: str):
+    settings = PATHS[name]
+    return mock.patch.multiple(analysis, **settings) if settings else nullcontext()
 
 
 def _is_plain_json(obj: object) -> bool:
@@ -122,6 +198,132 @@ def test_mean_cc_of_a_signal_against_its_negative_is_minus_one() -> None:
     assert res.lag == 0
     assert res.mean_cc == pytest.approx(-1.0, abs=1e-12)  # exact negation: rounding only
     np.testing.assert_allclose(res.best_cc, -1.0, atol=1e-12)  # same reason
+
+
+# --- fast path (FFT and cumulative sums) against the direct computation -------------------
+
+
+def _assert_windowed_matches(pe, pc, window: int, step: int, max_lag: int, path: str) -> None:
+    expected = _direct_windowed(pe, pc, window, step, max_lag)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the module promises never to warn
+        with _path(path):
+            res = windowed_cross_correlation(pe, pc, window, step, max_lag)
+    assert res.cc.shape == expected.shape
+    # The acceptance criterion: rounding only, 1e-12 absolute.
+    np.testing.assert_allclose(res.cc, expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("path", list(PATHS))
+@pytest.mark.parametrize(
+    ("n", "window", "step", "max_lag"),
+    [(4000, 1000, 500, 250), (900, 200, 37, 199), (300, 30, 7, 29), (40, 5, 1, 4), (9, 1, 2, 0)],
+)
+def test_fast_path_matches_direct_on_random_data(n, window, step, max_lag, path) -> None:
+    rng = np.random.default_rng(n + window)
+    pe = rng.standard_normal(n)
+    pc = 0.5 * np.roll(pe, 3) + rng.standard_normal(n)
+    _assert_windowed_matches(pe, pc, window, step, max_lag, path)
+
+
+@pytest.mark.parametrize("path", list(PATHS))
+def test_fast_path_matches_direct_on_near_constant_data(path: str) -> None:
+    rng = np.random.default_rng(21)
+    z = rng.standard_normal(1500)
+    pe = 2.5 + 1e-11 * z  # max - min ~ 1e-10 > 1e-13 * 2.5: not flat by the module's rule
+    pc = -7.0 + 1e-11 * (np.roll(z, 5) + 0.2 * rng.standard_normal(1500))
+    _assert_windowed_matches(pe, pc, 500, 250, 120, path)
+    _assert_windowed_matches(pe, _power(1500), 500, 250, 120, path)
+
+
+@pytest.mark.parametrize("path", list(PATHS))
+def test_fast_path_matches_direct_and_exact_arithmetic_on_a_large_offset(path: str) -> None:
+    rng = np.random.default_rng(22)
+    z = rng.standard_normal(1200)
+    pe = 1e9 + 1e-3 * z  # relative spread 1e-12: well above the flat threshold of 1e-13
+    pc = 1e9 + 1e-3 * (np.roll(z, -4) + 0.5 * rng.standard_normal(1200))
+    _assert_windowed_matches(pe, pc, 400, 200, 100, path)
+    with _path(path):
+        lags, cc = lagged_correlation(pe[:300], pc[:300], max_lag=60)
+    for tau in (-60, -4, 0, 17, 60):
+        # Exact rationals, rounded once: any difference is the module's rounding.
+        assert cc[lags == tau][0] == pytest.approx(_eq24_exact(pe[:300], pc[:300], tau), abs=1e-12)
+
+
+def test_fast_path_matches_direct_on_long_windows() -> None:
+    rng = np.random.default_rng(23)
+    t = np.arange(12000) / RATE
+    pe = np.sin(2 * np.pi * t / 7.0) + 0.1 * rng.standard_normal(t.size)
+    pc = np.cos(2 * np.pi * t / 7.0) + 0.1 * rng.standard_normal(t.size)
+    _assert_windowed_matches(pe, pc, 4000, 4000, 1500, "auto")
+    _assert_windowed_matches(pe[:4000], pc[:4000], 4000, 1, 3999, "auto")  # every lag there is
+
+
+def test_spikes_and_steps_outside_the_overlap_go_through_refine_and_match() -> None:
+    rng = np.random.default_rng(24)
+    n = 3000
+    pe = 1.0 + 1e-3 * rng.standard_normal(n)
+    pe[[5, 1010, 1995, 2990]] = 1e4  # spikes near window edges: outside many overlaps
+    step = np.r_[np.zeros(100), np.ones(n - 100)] + 1e-9 * rng.standard_normal(n)
+    calls, direct = [], []
+    refine, pearson = analysis._refine, analysis._pearson
+
+    def spy_refine(*args):
+        calls.append(args[-1])  # depth
+        return refine(*args)
+
+    def spy_pearson(a, b):
+        direct.append(len(a))
+        return pearson(a, b)
+
+    with (
+        mock.patch.object(analysis, "_refine", spy_refine),
+        mock.patch.object(analysis, "_pearson", spy_pearson),
+    ):
+        _assert_windowed_matches(pe, _power(n), 1000, 500, 250, "auto")
+        _assert_windowed_matches(step, _power(n), 1000, 500, 250, "auto")
+        _assert_windowed_matches(_power(n), step[::-1], 1000, 500, 250, "auto")
+    assert calls and min(calls) == 0  # the fast path did hand these cc on ...
+    assert not direct  # ... and one refining pass settled them all, none needed the slow path
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_fast_path_matches_direct_on_any_signal(data: st.DataObject) -> None:
+    n = data.draw(st.integers(1, 90), label="n")
+    elements = st.floats(-1e6, 1e6, allow_subnormal=False)
+    pe = data.draw(hnp.arrays(np.float64, n, elements=elements), label="pe")
+    pc = data.draw(hnp.arrays(np.float64, n, elements=elements), label="pc")
+    offset = data.draw(st.sampled_from([0.0, 1.0, -3e3, 1e9]), label="offset")
+    window = data.draw(st.integers(1, n), label="window")
+    step = data.draw(st.integers(1, 9), label="step")
+    max_lag = data.draw(st.integers(0, window - 1), label="max_lag")
+    path = data.draw(st.sampled_from(list(PATHS)), label="path")
+    _assert_windowed_matches(pe + offset, pc, window, step, max_lag, path)
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data())
+def test_fast_path_matches_direct_on_random_walks(data: st.DataObject) -> None:
+    """Smooth, drifting signals: the window mean is far from most overlaps' means."""
+    n = data.draw(st.integers(20, 600), label="n")
+    seed = data.draw(st.integers(0, 2**32 - 1), label="seed")
+    rng = np.random.default_rng(seed)
+    pe = np.cumsum(rng.standard_normal(n)) * data.draw(st.sampled_from([1e-8, 1.0, 1e8]))
+    pc = np.cumsum(rng.standard_normal(n)) + data.draw(st.sampled_from([0.0, 1e6]))
+    window = data.draw(st.integers(2, n), label="window")
+    max_lag = data.draw(st.integers(0, window - 1), label="max_lag")
+    _assert_windowed_matches(pe, pc, window, max(1, window // 3), max_lag, "auto")
+
+
+def test_lagged_correlation_matches_the_oracle_and_exact_arithmetic() -> None:
+    rng = np.random.default_rng(25)
+    pe = rng.standard_normal(120)
+    pc = np.roll(pe, 2) + 0.3 * rng.standard_normal(120)
+    lags, cc = lagged_correlation(pe, pc, max_lag=100)
+    np.testing.assert_allclose(cc, _direct_lagged(pe, pc, 100), rtol=0, atol=1e-12)
+    for tau in (-100, -30, 0, 2, 99):
+        assert cc[lags == tau][0] == pytest.approx(_eq24_exact(pe, pc, tau), abs=1e-12)
 
 
 # --- windowed_moments ---------------------------------------------------------------------
@@ -267,6 +469,39 @@ def test_column_that_is_never_finite_in_a_full_window_has_no_cc() -> None:
     assert row.pearson is not None and row.n_excluded == 7
 
 
+def test_pearson_and_spearman_match_scipy_with_ties_and_excluded_samples() -> None:
+    rng = np.random.default_rng(31)
+    p = np.round(_power(), 0)  # many ties
+    x = np.round(3 * rng.standard_normal(p.size)) + 0.01 * p
+    x[[3, 77, 3999]] = np.inf
+    x[100] = np.nan
+    cols = {"a": x, "b": np.sqrt(p) + rng.standard_normal(p.size), "c": np.round(p / 10)}
+    for row, col in zip(
+        correlation_table(cols, p, RATE, 1000, 500, 50), cols.values(), strict=True
+    ):
+        ok = np.isfinite(col)
+        # Same quantities, summed in a different order: rounding only.
+        assert row.pearson == pytest.approx(scipy.stats.pearsonr(col[ok], p[ok])[0], abs=1e-12)
+        assert row.spearman == pytest.approx(scipy.stats.spearmanr(col[ok], p[ok])[0], abs=1e-12)
+
+
+@pytest.mark.parametrize("block", [analysis._BLOCK, 2500])  # 2500: two windows a block
+def test_batched_columns_match_the_oracle_window_by_window(block: int) -> None:
+    rng = np.random.default_rng(32)
+    p = _power()
+    cols = {f"c{i}": 0.3 * np.roll(p, 7 * i) + 20 * rng.standard_normal(p.size) for i in range(5)}
+    cols["c1"][[10, 2600]] = np.inf  # drops windows 0 and 4, 5
+    cols["c3"][1200] = -np.inf  # drops windows 1, 2
+    with mock.patch.object(analysis, "_BLOCK", block):
+        rows = correlation_table(cols, p, RATE, 1000, 500, 40)
+    for row, x in zip(rows, cols.values(), strict=True):
+        keep = np.isfinite(sliding_window_view(x, 1000)[::500]).all(axis=1)
+        cc = _direct_windowed(np.where(np.isfinite(x), x, 0.0), p, 1000, 500, 40)[keep]
+        k = int(np.argmax(np.abs(cc).mean(axis=0)))  # random data: no ties
+        assert row.cc_lag == k - 40
+        assert row.cc_mean == pytest.approx(cc[:, k].mean(), abs=1e-12)  # rounding only
+
+
 # --- analyse and format_table -------------------------------------------------------------
 
 
@@ -296,9 +531,62 @@ def test_analyse_output_is_plain_json() -> None:
 def test_analyse_clamps_window_and_lag_to_a_short_signal() -> None:
     p = _power(120)
     out = analyse({"mpe_yoshikawa": p}, p, RATE, window_s=2.0, step_s=1.0, max_lag_s=0.5)
-    assert out["window"]["window"] == 120 and out["window"]["max_lag"] == 119
+    assert out["window"]["window"] == 120 and out["window"]["max_lag"] == 120 // 4
     assert len(out["correlations"]) == 1
     json.dumps(out, allow_nan=False)
+
+
+_NO_MOMENTS = {k: [None, None] for k in ("mean", "variance", "skewness", "excess_kurtosis")}
+
+
+@pytest.mark.parametrize("bad", [np.inf, -np.inf, np.nan])
+def test_analyse_handles_a_column_with_no_finite_sample(bad: float) -> None:
+    p = _power()
+    cols = {"mpe_isotropy": np.full(p.size, bad), "mpe_nl_isotropy": p + np.sin(p)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = analyse(cols, p, RATE)
+    json.dumps(out, allow_nan=False)
+    row, other = out["correlations"]
+    assert row["n_excluded"] == p.size
+    assert all(row[k] is None for k in ("pearson", "spearman", "cc_mean", "cc_lag", "cc_lag_s"))
+    assert row["sign"] == 0 and row["agrees"] is None
+    assert out["moments"]["mpe_isotropy"] == _NO_MOMENTS
+    assert other["cc_mean"] is not None and other["n_excluded"] == 0
+    iso = next(r for r in out["table2"] if r["measure"] == "isotropy")
+    assert iso["found_sign_linear"] == 0 and iso["agrees_linear"] is None
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 17, 120, 999])
+def test_analyse_works_on_signals_shorter_than_the_default_window(n: int) -> None:
+    p = _power(n)
+    x = p + 30 * np.sin(np.arange(n) / 5.0)
+    cols = {"mpe_yoshikawa": x, "mpe_condition": np.full(n, np.inf)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = analyse(cols, p, RATE)
+    json.dumps(out, allow_nan=False)
+    w, lag = out["window"], min(n // 4, 250)
+    assert (w["window"], w["max_lag"], w["n_samples"]) == (n, lag, n)  # the documented clamps
+    res = windowed_cross_correlation(x, p, n, w["step"], lag)
+    assert len(res.starts) == 1  # one window: the whole signal
+    np.testing.assert_allclose(res.cc, _direct_windowed(x, p, n, 1, lag), rtol=0, atol=1e-12)
+    row, inf_row = out["correlations"]
+    assert row["cc_mean"] == res.mean_cc and row["cc_lag"] == res.lag
+    assert (row["pearson"] is None) == (n < 2)
+    assert inf_row["cc_mean"] is None and out["moments"]["mpe_condition"] == _NO_MOMENTS
+    assert out["moments"]["power"]["mean"][0] == pytest.approx(np.mean(p), rel=1e-12)
+
+
+def test_analyse_without_columns_or_lags() -> None:
+    p = _power()
+    out = analyse({}, p, RATE)
+    assert out["correlations"] == [] and set(out["moments"]) == {"power"}
+    assert all(r["found_sign_linear"] is None for r in out["table2"])
+    out = analyse({"mpe_isotropy": p**2}, p, RATE, max_lag_s=0.0)
+    assert out["window"]["max_lag"] == 0 and out["correlations"][0]["cc_lag"] == 0
+    expected = _direct_windowed(p**2, p, 1000, 500, 0).mean()
+    assert out["correlations"][0]["cc_mean"] == pytest.approx(expected, abs=1e-12)  # rounding
 
 
 # --- validation ---------------------------------------------------------------------------
