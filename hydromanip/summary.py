@@ -29,12 +29,30 @@ def stroke_joint_ranges_deg(result: Result) -> list[dict]:
         }
         lo, hi = row["stroke_lower"], row["stroke_upper"]
         inside = lo is not None and bool(q[:, jq].min() >= lo and q[:, jq].max() <= hi)
-        out.append({"joint": row["joint"], "actuator": i + 1, **deg, "path_inside": inside})
+        kind = "cylinder" if result.arm.is_cylinder[i] else "rotary"
+        out.append(
+            {"joint": row["joint"], "actuator": i + 1, "kind": kind, **deg, "path_inside": inside}
+        )
     return out
 
 
+def _json_safe(obj):
+    """``obj`` with every non-finite float replaced by None (JSON null): an unlimited joint's
+    margins and limits are infinite."""
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
 def summarise(result: Result, config: dict) -> dict:
-    """A JSON-serialisable summary of ``result`` (see DESIGN.md "Interfaces")."""
+    """A JSON-serialisable summary of ``result`` (see DESIGN.md "Interfaces").
+
+    Non-finite numbers (the limits and margins of an unlimited joint) are written as null.
+    """
     cols = result.columns()
     hyd = result.hyd
     err = np.linalg.norm(result.kin.x - result.traj.x_ref, axis=1)
@@ -44,30 +62,32 @@ def summarise(result: Result, config: dict) -> dict:
     }
     analysis = analyse(measures, cols["P_pump"], result.circle.rate)
     singular = {p: int(result.measures[p].singular.sum()) for p in ELLIPSOIDS}
-    return {
-        "config": config,
-        "samples": len(result.traj.t),
-        "energy_per_lap_J": {
-            "mechanical": _per_lap(cols["P_mech"], result),
-            "mechanical_absolute": _per_lap(np.abs(hyd.P_mech).sum(axis=1), result),
-            "hydraulic": _per_lap(cols["P_hyd"], result),
-            "pump": _per_lap(cols["P_pump"], result),
-            "valve_loss": _per_lap(hyd.valve_loss.sum(axis=1), result),
-            "pump_per_actuator": [_per_lap(p, result) for p in hyd.P_pump.T],
-        },
-        "peak_power_W": {
-            "mechanical": float(np.abs(cols["P_mech"]).max()),
-            "hydraulic": float(cols["P_hyd"].max()),
-            "pump": float(cols["P_pump"].max()),
-            "pump_per_actuator": hyd.P_pump.max(axis=0).tolist(),
-        },
-        "max_tracking_error_m": float(err.max()),
-        "max_bernoulli_ratio": float(result.kb_ratio.max()),
-        "feasibility": result.feasibility,
-        "stroke_joint_ranges_deg": stroke_joint_ranges_deg(result),
-        "singular_samples": singular,
-        "analysis": analysis,
-    }
+    return _json_safe(
+        {
+            "config": config,
+            "samples": len(result.traj.t),
+            "energy_per_lap_J": {
+                "mechanical": _per_lap(cols["P_mech"], result),
+                "mechanical_absolute": _per_lap(np.abs(hyd.P_mech).sum(axis=1), result),
+                "hydraulic": _per_lap(cols["P_hyd"], result),
+                "pump": _per_lap(cols["P_pump"], result),
+                "valve_loss": _per_lap(hyd.valve_loss.sum(axis=1), result),
+                "pump_per_actuator": [_per_lap(p, result) for p in hyd.P_pump.T],
+            },
+            "peak_power_W": {
+                "mechanical": float(np.abs(cols["P_mech"]).max()),
+                "hydraulic": float(cols["P_hyd"].max()),
+                "pump": float(cols["P_pump"].max()),
+                "pump_per_actuator": hyd.P_pump.max(axis=0).tolist(),
+            },
+            "max_tracking_error_m": float(err.max()),
+            "max_bernoulli_ratio": float(result.kb_ratio.max()),
+            "feasibility": result.feasibility,
+            "stroke_joint_ranges_deg": stroke_joint_ranges_deg(result),
+            "singular_samples": singular,
+            "analysis": analysis,
+        }
+    )
 
 
 def format_summary(summary: dict) -> str:
@@ -88,16 +108,24 @@ def format_summary(summary: dict) -> str:
         "strokes": ("mm", lambda m: 1e3 * m),
         "pressures": ("MPa", lambda pa: pa / 1e6),
     }
+
+    def show(conv, value) -> str:
+        return "none" if value is None else f"{conv(value):.3g}"
+
     for key, (unit, conv) in units.items():
         part = f[key]
+        if not part["margin_lower"]:
+            continue
         margins = ", ".join(
-            f"{name} {conv(lo):.3g}/{conv(hi):.3g}"
+            f"{name} {show(conv, lo)}/{show(conv, hi)}"
             for (name, lo), hi in zip(
                 part["margin_lower"].items(), part["margin_upper"].values(), strict=True
             )
         )
         lines.append(f"  {key} margin lower/upper [{unit}]: {margins}")
     for row in summary["stroke_joint_ranges_deg"]:
+        if row["kind"] != "cylinder":
+            continue
         if row["stroke_lower"] is None:
             lines.append(
                 f"  actuator {row['actuator']} ({row['joint']}): no joint angle fits the stroke"

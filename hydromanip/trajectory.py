@@ -172,9 +172,7 @@ class _RateSolver:
     redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null space."""
 
     def __init__(self, arm: Arm, redundant: bool):
-        lo, hi = arm.lower, arm.upper
-        finite = np.isfinite(lo) & np.isfinite(hi)
-        self.mid = np.where(finite, (lo + hi) / 2, 0.0)
+        finite, self.mid, _ = _limits(arm)
         self.finite = finite if redundant and arm.model.nq == arm.model.nv else None
         self.damped = False
 
@@ -240,9 +238,10 @@ def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds
 
 
 def _limits(arm: Arm):
+    """(finite mask, mid-range (0 where unlimited), bounds for least squares) of the joints."""
     lo, hi = arm.lower, arm.upper
     finite = np.isfinite(lo) & np.isfinite(hi)
-    mid = np.where(finite, (lo + hi) / 2, 0.0)
+    mid = np.where(finite, (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)) / 2, 0.0)
     bounds = (np.where(np.isfinite(lo), lo, -np.inf), np.where(np.isfinite(hi), hi, np.inf))
     return finite, mid, bounds
 
