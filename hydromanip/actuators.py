@@ -27,11 +27,12 @@ A file holds one ``[circuit]`` table and one ``[[actuators]]`` entry per driven 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import ConfigError, closest
+from .errors import ConfigError, TOMLSyntaxError, UnknownKeyError, closest
 
 _CIRCUIT_KEYS = ("supply_pressure", "tank_pressure", "density", "port_diameter")
 _CYLINDER_KEYS = (
@@ -143,13 +144,26 @@ def _number(table: dict, key: str, where: str, *, positive: bool = True) -> floa
     return value
 
 
-def _check_keys(table: dict, allowed: tuple[str, ...], where: str) -> None:
+def _check_keys(table: object, allowed: tuple[str, ...], where: str) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table of {', '.join(allowed)}, got {table!r}")
     for key in table:
         if key not in allowed:
-            raise ConfigError(
+            raise UnknownKeyError(
                 f"{where}: unknown key {key!r}{closest(key, allowed)}; "
-                f"valid keys: {', '.join(allowed)}"
+                f"valid keys: {', '.join(allowed)}",
+                key,
+                allowed,
             )
+
+
+def _name(table: dict, key: str, where: str) -> str:
+    value = table[key]
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(
+            f'{where}: {key} must be a name in quotes, like {key} = "...", got {value!r}'
+        )
+    return value
 
 
 def _pin(table: object, where: str) -> PinPoint:
@@ -161,14 +175,14 @@ def _pin(table: object, where: str) -> PinPoint:
     if "frame" in table:
         if "xyz" in table:
             raise ConfigError(f"{where}: 'xyz' goes with 'link', not with 'frame'")
-        return PinPoint(frame=str(table["frame"]))
+        return PinPoint(frame=_name(table, "frame", where))
     xyz = table.get("xyz", [0.0, 0.0, 0.0])
     if not isinstance(xyz, list) or len(xyz) != 3:
         raise ConfigError(f"{where}: xyz must be a list of 3 numbers [m], got {xyz!r}")
     point = tuple(
         _number(dict(enumerate(xyz)), i, f"{where}.xyz", positive=False) for i in range(3)
     )
-    return PinPoint(link=str(table["link"]), xyz=point)
+    return PinPoint(link=_name(table, "link", where), xyz=point)
 
 
 def _circuit(table: dict, where: str) -> Circuit:
@@ -197,12 +211,13 @@ def _actuator(table: object, where: str, circuit: Circuit) -> Actuator:
     kind = table.get("kind", "cylinder")
     if "joint" not in table:
         raise ConfigError(f"{where}: missing key 'joint'; name the joint this actuator drives")
-    joint = str(table["joint"])
+    joint = _name(table, "joint", where)
     if kind == "rotary":
         _check_keys(table, _ROTARY_KEYS, where)
         return Rotary(joint=joint, displacement=_number(table, "displacement", where))
     if kind != "cylinder":
-        raise ConfigError(f"{where}: kind {kind!r} is not one of: cylinder, rotary")
+        hint = closest(kind, ("cylinder", "rotary")) if isinstance(kind, str) else ""
+        raise ConfigError(f"{where}: kind {kind!r} is not one of: cylinder, rotary{hint}")
     _check_keys(table, _CYLINDER_KEYS, where)
     for key in ("base", "rod"):
         if key not in table:
@@ -240,7 +255,11 @@ def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: TOML syntax error: {exc}") from exc
+        found = re.search(r"at line (\d+), column (\d+)", str(exc))
+        line, column = (int(found[1]), int(found[2])) if found else (0, 0)
+        raise TOMLSyntaxError(
+            f"{source}: TOML syntax error: {exc}; fix the file there", source, line, column
+        ) from None
     _check_keys(data, ("circuit", "actuators"), source)
     circuit = _circuit(data.get("circuit", {}), f"{source} [circuit]")
     entries = data.get("actuators", [])

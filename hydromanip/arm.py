@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from .actuators import ActuatorConfig, Circuit, Cylinder, PinPoint, Rotary
 from .errors import ConfigError, FrameNotFoundError, RobotError
-from .robot import Robot
+from .robot import Robot, frame_id
 
 #: Displacement of a default rotary actuator when the URDF gives no effort limit [m^3/rad].
 FALLBACK_DISPLACEMENT = 1.0e-5
@@ -78,16 +78,10 @@ class Arm:
 
 
 def _pin_frame(model: pin.Model, pin_point: PinPoint, name: str, where: str) -> int:
-    frames = [f.name for f in model.frames]
     if pin_point.frame is not None:
-        if pin_point.frame not in frames:
-            raise FrameNotFoundError(pin_point.frame, frames[1:], what=f"{where}: frame")
-        return model.getFrameId(pin_point.frame)
+        return frame_id(model, pin_point.frame, what=f"{where}: frame")
     link = pin_point.link
-    bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
-    if link not in bodies:
-        raise FrameNotFoundError(link, bodies, what=f"{where}: link")
-    parent = model.frames[model.getFrameId(link, pin.FrameType.BODY)]
+    parent = model.frames[frame_id(model, link, what=f"{where}: link", kind=pin.FrameType.BODY)]
     placement = parent.placement * pin.SE3(np.eye(3), np.asarray(pin_point.xyz, dtype=float))
     frame = pin.Frame(name, parent.parentJoint, placement, pin.FrameType.OP_FRAME)
     return model.addFrame(frame)
@@ -95,7 +89,7 @@ def _pin_frame(model: pin.Model, pin_point: PinPoint, name: str, where: str) -> 
 
 def add_payload(model: pin.Model, frame: str, mass: float) -> None:
     """Add a point mass [kg] at ``frame`` to ``model`` (in place)."""
-    f = model.frames[model.getFrameId(frame)]
+    f = model.frames[frame_id(model, frame, what="payload frame")]
     model.inertias[f.parentJoint] += pin.Inertia(mass, f.placement.translation, np.zeros((3, 3)))
 
 
@@ -110,6 +104,25 @@ def _default_rotary(robot: Robot, joint: str, circuit: Circuit) -> Rotary:
     )
 
 
+def _reference_configuration(model: pin.Model) -> np.ndarray:
+    """Mid-range of each limited joint, 0 elsewhere: where off-chain joints are locked."""
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    finite = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
+    return np.where(finite, (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)) / 2, 0.0)
+
+
+def urdf_configuration(arm: Arm, q: np.ndarray, urdf_model: pin.Model) -> np.ndarray:
+    """Configurations ``q`` (N, nq) of the arm's model as configurations of ``urdf_model``, the
+    model of its full URDF, whose off-chain joints are at their locked values."""
+    out = np.tile(_reference_configuration(urdf_model), (len(q), 1))
+    model = arm.model
+    for j in range(1, model.njoints):
+        jf = urdf_model.getJointId(model.names[j])
+        src, dst, nq = model.joints[j].idx_q, urdf_model.joints[jf].idx_q, model.joints[j].nq
+        out[:, dst : dst + nq] = q[:, src : src + nq]
+    return out
+
+
 def _lock_off_chain_joints(robot: Robot) -> pin.Model:
     """A copy of the model with the joints that cannot move the end effector (those off its
     kinematic chain, e.g. the other finger of a gripper) locked at mid-range."""
@@ -118,8 +131,7 @@ def _lock_off_chain_joints(robot: Robot) -> pin.Model:
     locked = [j for j in range(1, model.njoints) if j not in support]
     if not locked:
         return pin.Model(model)
-    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-    q_ref = np.where(np.isfinite(lo) & np.isfinite(hi) & (lo < hi), (lo + hi) / 2, 0.0)
+    q_ref = _reference_configuration(model)
     names = ", ".join(model.names[j] for j in locked)
     warnings.warn(
         f"joint(s) {names} do not move the end effector {robot.ee_frame!r}: locked at mid-range",

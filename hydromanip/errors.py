@@ -1,4 +1,8 @@
-"""The exceptions of hydromanip: one root, one subclass per kind of bad input."""
+"""The exceptions of hydromanip: one root, one subclass per kind of bad input.
+
+Every message is one line that names the problem and what to do about it; the attributes carry
+the details for a program. ``docs/errors.md`` lists every message and its fix.
+"""
 
 from __future__ import annotations
 
@@ -6,15 +10,72 @@ import difflib
 from collections.abc import Iterable
 
 
+def one_line(text: object, limit: int | None = None) -> str:
+    """``text`` with every run of whitespace (newlines included) made one space; if ``limit`` is
+    given, cut to that many characters (ending in "...")."""
+    flat = " ".join(str(text).split())
+    if limit is None or len(flat) <= limit:
+        return flat
+    return flat[: limit - 3].rstrip() + "..."
+
+
 class HydromanipError(Exception):
     """Root of every error hydromanip raises on purpose.
 
-    The message is one line that names the problem and what to do about it.
+    The message is one line that names the problem and what to do about it: any newline in it
+    is made a space here, so that the command line prints exactly one line.
     """
+
+    def __init__(self, *args):
+        if args and isinstance(args[0], str):
+            args = (one_line(args[0]), *args[1:])
+        super().__init__(*args)
 
 
 class RobotError(HydromanipError):
     """The robot description (URDF, xacro, example-robot-data name) is unusable."""
+
+
+class URDFError(RobotError):
+    """The URDF text is not a valid robot description (checked before Pinocchio reads it).
+
+    Attributes:
+        path: The file (or other source) the text came from.
+        element: The kind of element at fault: "file", "robot", "link", "joint", "inertial", ...
+        name: The name of the link or joint at fault ("" when there is none).
+    """
+
+    def __init__(self, message: str, path: str = "", element: str = "", name: str = ""):
+        self.path = str(path)
+        self.element = element
+        self.name = name
+        super().__init__(one_line(message))
+
+
+class XacroError(RobotError):
+    """xacro could not expand a file (undefined property, missing include, macro error, ...).
+
+    Attributes:
+        path: The xacro file.
+        detail: xacro's own message, on one line.
+    """
+
+    def __init__(self, message: str, path: str = "", detail: str = ""):
+        self.path = str(path)
+        self.detail = one_line(detail, limit=500)
+        super().__init__(one_line(message))
+
+
+class XacroTimeoutError(XacroError):
+    """xacro did not finish within the time limit (an expression or recursion that runs away).
+
+    Attributes:
+        timeout: The limit [s].
+    """
+
+    def __init__(self, message: str, path: str = "", timeout: float = 0.0):
+        self.timeout = timeout
+        super().__init__(message, path=path)
 
 
 class FrameNotFoundError(RobotError):
@@ -42,20 +103,88 @@ class ConfigError(HydromanipError):
     """The actuators TOML or a parameter value is invalid."""
 
 
+class TOMLSyntaxError(ConfigError):
+    """The actuators file is not valid TOML.
+
+    Attributes:
+        source: The file.
+        line: 1-based line of the error (0 if unknown).
+        column: 1-based column of the error (0 if unknown).
+    """
+
+    def __init__(self, message: str, source: str = "", line: int = 0, column: int = 0):
+        self.source = source
+        self.line = line
+        self.column = column
+        super().__init__(one_line(message))
+
+
+class UnknownKeyError(ConfigError):
+    """A key of the actuators file that hydromanip does not know.
+
+    Attributes:
+        key: The key found.
+        suggestion: The closest valid key, or None.
+        valid: The keys allowed there.
+    """
+
+    def __init__(self, message: str, key: str, valid: Iterable[str]):
+        self.key = key
+        self.valid = tuple(valid)
+        hint = difflib.get_close_matches(key, list(self.valid), n=1)
+        self.suggestion = hint[0] if hint else None
+        super().__init__(one_line(message))
+
+
 class TrajectoryError(HydromanipError):
     """The task path cannot be followed (unreachable, bad numbers)."""
 
 
 class FeasibilityError(HydromanipError):
-    """A limit (joint, stroke, pressure) is violated and strict mode was asked for."""
+    """A limit (joint, stroke, pressure) is violated and strict mode was asked for.
+
+    Attributes:
+        report: The feasibility report of the run (see ``hydromanip.feasibility``), or {}.
+    """
+
+    def __init__(self, message: str, report: dict | None = None):
+        self.report = report or {}
+        super().__init__(one_line(message))
 
 
 class OutputError(HydromanipError):
-    """The results could not be written."""
+    """The results could not be written.
+
+    Attributes:
+        path: The file or directory that could not be written ("" if unknown).
+        errno: The OS error number (e.g. errno.ENOSPC), or None.
+    """
+
+    def __init__(self, message: str, path: str = "", errno: int | None = None):
+        self.path = str(path)
+        self.errno = errno
+        super().__init__(one_line(message))
 
 
 class ViewerError(HydromanipError):
     """The Meshcat viewer could not be started or reached."""
+
+
+class HydromanipWarning(UserWarning):
+    """Root of the warnings hydromanip gives about a run that completes."""
+
+
+class URDFWarning(HydromanipWarning):
+    """A third-party URDF (example-robot-data's, not checked strictly) has implausible masses,
+    inertias or limits; it is used as it is."""
+
+
+class SingularityWarning(HydromanipWarning):
+    """The path passes through a singular pose; the measures there are flagged."""
+
+
+class FeasibilityWarning(HydromanipWarning):
+    """A joint limit, stroke or pressure bound is violated along the path (feasible = 0 rows)."""
 
 
 def closest(name: str, choices: Iterable[str]) -> str:

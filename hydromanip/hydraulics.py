@@ -20,6 +20,8 @@ def motion_direction(v: np.ndarray) -> np.ndarray:
     before the first motion, take the first direction of motion; an actuator that never moves
     counts as extending.
     """
+    if len(v) and not (v == 0).any():  # every sample moves: the sign (the rule is moot)
+        return np.where(v > 0, 1.0, -1.0)
     s = np.sign(v)
     moving = s != 0
     idx = np.where(moving, np.arange(len(v))[:, None], -1)
@@ -83,32 +85,61 @@ class Hydraulics:
         return self.P_pump - self.P_mech
 
 
-def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray) -> Hydraulics:
+#: Samples per chunk: the temporaries of one chunk stay in cache.
+CHUNK = 16384
+_FIELDS = ("pA", "pB", "Q", "A_in", "p_in", "P_mech", "P_hyd", "P_pump", "K_b")
+
+
+def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray, chunk: int = CHUNK) -> Hydraulics:
     """Pressures, flows and powers of every actuator for forces ``F`` [N] and rod velocities
-    ``v`` [m/s], each of shape (N, n)."""
+    ``v`` [m/s], each of shape (N, n).
+
+    Evaluated per actuator and chunk of samples with the per-actuator constants of
+    :func:`chamber_pressures` folded, in the same order of operations: the results are those
+    of the whole-array formulas bit for bit. The arrays returned are (N, n) views of (n, N)
+    buffers.
+    """
     c = arm.circuit
     p_s, p_t = c.supply_pressure, c.tank_pressure
+    F, v = np.asarray(F, float), np.asarray(v, float)
     direction = motion_direction(v)
-    pA, pB = chamber_pressures(F, direction, arm.cap_area, arm.annulus_area, p_s, p_t)
-    ext = direction > 0
-    A_in = np.where(ext, arm.cap_area, arm.annulus_area)
+    N, n = F.shape
+    out = {name: np.empty((n, N)) for name in _FIELDS}
+    ok = np.empty((n, N), dtype=bool)
+    A_A, A_B = np.asarray(arm.cap_area, float), np.asarray(arm.annulus_area, float)
+    # the constant sub-expressions of chamber_pressures, evaluated as it does (per actuator)
+    r2 = (A_A / A_B) ** 2
+    c_ext = A_A * p_s + A_A * r2 * p_t
+    d_ext = A_A * r2 + A_B
+    c_ret1, c_ret2 = A_B * p_s, A_B * p_t / r2
+    d_ret = A_A + A_B / r2
     kb_cap, kb_rod = arm.bernoulli
-    Q = A_in * np.abs(v)
-    p_in = np.where(ext, pA, pB)
     slack = PRESSURE_RTOL * p_s
-    lo, hi = np.minimum(pA, pB), np.maximum(pA, pB)
+    lo_ok, hi_ok = p_t - slack, p_s + slack
+    for s in range(0, N, chunk):
+        sl = slice(s, min(s + chunk, N))
+        for i in range(n):
+            f, vi = F[sl, i], v[sl, i]
+            ext = direction[sl, i] > 0
+            pB_ext = (c_ext[i] - f) / d_ext[i]
+            pA_ext = p_s - r2[i] * (pB_ext - p_t)
+            pA_ret = (f + c_ret1[i] + c_ret2[i]) / d_ret[i]
+            pB_ret = p_s - (pA_ret - p_t) / r2[i]
+            pA = np.where(ext, pA_ext, pA_ret)
+            pB = np.where(ext, pB_ext, pB_ret)
+            A_in = np.where(ext, A_A[i], A_B[i])
+            Q = A_in * np.abs(vi)
+            p_in = np.where(ext, pA, pB)
+            o = {"pA": pA, "pB": pB, "Q": Q, "A_in": A_in, "p_in": p_in}
+            o |= {"P_mech": f * vi, "P_hyd": p_in * Q, "P_pump": p_s * Q}
+            o["K_b"] = np.where(ext, kb_cap[i], kb_rod[i])
+            for name, val in o.items():
+                out[name][i, sl] = val
+            ok[i, sl] = (np.minimum(pA, pB) >= lo_ok) & (np.maximum(pA, pB) <= hi_ok)
     return Hydraulics(
         direction=direction,
-        pA=pA,
-        pB=pB,
-        Q=Q,
-        A_in=A_in,
-        p_in=p_in,
-        P_mech=F * v,
-        P_hyd=p_in * Q,
-        P_pump=p_s * Q,
-        K_b=np.where(ext, kb_cap, kb_rod),
-        pressure_ok=(lo >= p_t - slack) & (hi <= p_s + slack),
+        pressure_ok=ok.T,
+        **{name: arr.T for name, arr in out.items()},
     )
 
 
@@ -129,10 +160,20 @@ def power_maps(D: np.ndarray, hyd: Hydraulics, P_p: np.ndarray, v: np.ndarray):
 
     K_L = diag(P_p A_in) D and K = diag(A_in (P_p + K_b v^2)) D, shapes (N, n, n) [W s/rad].
     For the paper's arm D = diag(dL_i/dq_i), which gives DESIGN.md's diagonal forms.
+    Evaluated per entry (the same products as the broadcast formulas); the arrays returned are
+    (N, n, n) views of (n, n, N) buffers.
     """
     lin = P_p * hyd.A_in
     nonlin = hyd.A_in * (P_p + hyd.K_b * v**2)
-    return lin[..., None] * D, nonlin[..., None] * D
+    N, n, m = D.shape
+    K_L, K = np.zeros((n, m, N)), np.zeros((n, m, N))
+    for i in range(n):
+        for j in range(m):
+            if i != j and not np.any(D[:, i, j]):
+                continue  # an all-zero column of D: its products are the zeros already there
+            np.multiply(lin[:, i], D[:, i, j], out=K_L[i, j])
+            np.multiply(nonlin[:, i], D[:, i, j], out=K[i, j])
+    return K_L.transpose(2, 0, 1), K.transpose(2, 0, 1)
 
 
 def bernoulli_ratio(hyd: Hydraulics, P_p: np.ndarray, v: np.ndarray) -> np.ndarray:

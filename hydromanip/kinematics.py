@@ -62,12 +62,146 @@ def ee_position_jacobian(arm: Arm, q: np.ndarray, rows=(0, 1, 2)) -> tuple[np.nd
     return x, J[list(rows)]
 
 
-def evaluate(arm: Arm, q: np.ndarray, rows=(0, 1, 2)) -> KinematicsBatch:
+#: Samples per chunk of the batch evaluator: the working set stays in cache.
+CHUNK = 16384
+#: Evaluation methods of :func:`evaluate`.
+METHODS = ("auto", "batch", "loop")
+
+_chains: dict[int, tuple] = {}
+
+
+def chain_of(arm: Arm):
+    """The :class:`hydromanip.batch.Chain` of the arm's model (cached), or None if a joint type
+    is not supported by the batch evaluator."""
+    from .batch import Chain, UnsupportedJointError
+
+    model = arm.model
+    hit = _chains.get(id(model))
+    if hit is None or hit[0] is not model or hit[2] != model:  # new, or changed since
+        try:
+            chain = Chain(model)
+        except UnsupportedJointError:
+            chain = None
+        hit = _chains[id(model)] = (model, chain, pin.Model(model))
+    return hit[1]
+
+
+def evaluate(
+    arm: Arm, q: np.ndarray, rows=(0, 1, 2), method: str = "auto", chunk: int = CHUNK
+) -> KinematicsBatch:
     """Kinematics at each row of ``q`` (N, nq).
 
     Cylinder length L = |p_rod - p_base| and moment-arm row dL/dq = u^T (J_rod - J_base)[:3],
     u the unit vector from base to rod pin (the generalisation of eq. 23).
+
+    Args:
+        arm: The arm.
+        q: Configurations, shape (N, nq).
+        rows: Task rows of the LOCAL_WORLD_ALIGNED frame Jacobian.
+        method: "loop" (one Pinocchio call per sample: the reference), "batch" (numpy over
+            chunks of samples, :mod:`hydromanip.batch`) or "auto" (batch where the joint types
+            allow it, else loop). Both agree to ~1e-15 relative.
+        chunk: Samples per chunk of the batch method.
     """
+    if method not in METHODS:
+        from .errors import ConfigError
+
+        raise ConfigError(f"kinematics method {method!r} is not one of {', '.join(METHODS)}")
+    chain = None if method == "loop" else chain_of(arm)
+    if chain is None:
+        if method == "batch":
+            from .errors import ConfigError
+
+            raise ConfigError("the batch kinematics does not support this model's joint types")
+        return _evaluate_loop(arm, np.asarray(q, float), rows)
+    return _evaluate_batch(arm, chain, np.asarray(q, float), rows, chunk)
+
+
+def evaluate_chunk(arm: Arm, chain, qT: np.ndarray, rows=(0, 1, 2)) -> dict:
+    """Kinematics of one chunk in structure-of-arrays form (batch on the last axis).
+
+    Args:
+        qT: Configurations, shape (nq, N).
+
+    Returns:
+        ``x`` (3 Values), ``J`` (rows x nv Values), ``L`` (n Values), ``D`` (n x nv Values),
+        ``base`` and ``rod`` (per actuator 3 Values, or None for rotary); a Value is a float
+        constant or an (N,) array (see :mod:`hydromanip.batch`).
+    """
+    model = arm.model
+    poses = chain.poses(qT)
+    fid = arm.robot.ee_id
+    x = chain.frame_position(poses, fid)
+    rows = list(rows)
+    cols = chain.point_jacobian(poses, model.frames[fid].parentJoint, x, max(rows) >= 3)
+    J = [[cols[c][r] if c in cols else 0.0 for c in range(model.nv)] for r in rows]
+    n = arm.n
+    L: list = [0.0] * n
+    D = [[0.0] * model.nv for _ in range(n)]
+    base: list = [None] * n
+    rod: list = [None] * n
+    for i in range(n):
+        if arm.is_cylinder[i]:
+            base[i], rod[i], L[i], row = chain.length_gradient(
+                poses, int(arm.base_ids[i]), int(arm.rod_ids[i])
+            )
+            for c, val in row.items():
+                D[i][c] = val
+        else:
+            jm = model.joints[model.getJointId(arm.actuators[i].joint)]
+            L[i] = qT[jm.idx_q]
+            D[i][int(arm.joint_v[i])] = 1.0
+    return {"x": x, "J": J, "L": L, "D": D, "base": base, "rod": rod}
+
+
+def _evaluate_batch(arm: Arm, chain, q: np.ndarray, rows, chunk: int) -> KinematicsBatch:
+    """Chunks of :func:`evaluate_chunk` written into structure-of-arrays buffers (batch last,
+    contiguous); the returned arrays are transposed views of them with the usual shapes."""
+    from .batch import chunks, tune_malloc
+
+    tune_malloc()
+    model = arm.model
+    N, n, nv = len(q), arm.n, model.nv
+    # zero-filled buffers (fresh pages from the OS): entries that are 0 by the model's
+    # structure (e.g. the off-diagonal moment arms of the paper's arm) are never written
+    X = np.zeros((3, N))
+    Jb = np.zeros((len(rows), nv, N))
+    Lb = np.zeros((n, N))
+    Db = np.zeros((n, nv, N))
+    Bb = np.zeros((n, 3, N))
+    Rb = np.zeros((n, 3, N))
+
+    def put(buf, val, sl):
+        if not (isinstance(val, float) and val == 0.0):
+            buf[sl] = val
+
+    for sl in chunks(N, chunk):
+        k = evaluate_chunk(arm, chain, np.ascontiguousarray(q[sl].T), rows)
+        for a in range(3):
+            put(X[a], k["x"][a], sl)
+        for r, row in enumerate(k["J"]):
+            for c, val in enumerate(row):
+                put(Jb[r, c], val, sl)
+        for i in range(n):
+            put(Lb[i], k["L"][i], sl)
+            for c, val in enumerate(k["D"][i]):
+                put(Db[i, c], val, sl)
+            if k["base"][i] is not None:
+                for a in range(3):
+                    put(Bb[i, a], k["base"][i][a], sl)
+                    put(Rb[i, a], k["rod"][i][a], sl)
+    return KinematicsBatch(
+        x=X.T,
+        J=Jb.transpose(2, 0, 1),
+        L=Lb.T,
+        D=Db.transpose(2, 0, 1),
+        base=Bb.transpose(2, 0, 1),
+        rod=Rb.transpose(2, 0, 1),
+    )
+
+
+def _evaluate_loop(arm: Arm, q: np.ndarray, rows=(0, 1, 2)) -> KinematicsBatch:
+    """The reference: one Pinocchio evaluation per sample."""
     model, data = arm.model, arm.data
     N, n = len(q), arm.n
     out = {

@@ -218,3 +218,215 @@ def ellipsoid_axes(M: np.ndarray, kind: str = "velocity") -> tuple[np.ndarray, n
     with np.errstate(over="ignore"):
         np.divide(1.0, s, out=radii, where=s > 0)
     return U, radii
+
+
+# --- the fast path: closed forms where they are exact, the SVD elsewhere ---------------------
+
+#: Closed-form 3x3 singular values are kept only where every eigenvalue of M^T M is separated
+#: from the next by more than this fraction of the largest: the trigonometric eigenvalue formula
+#: loses digits like eps / gap on a nearly double eigenvalue (tests: < 1e-13 relative here).
+CLOSED_FORM_GAP = 1e-2
+#: ... and where sigma_1 / sigma_3 is below this: sigma_3 = |det M| / (sigma_1 sigma_2) has a
+#: relative error of about eps * condition, the SVD's own accuracy.
+CLOSED_FORM_COND = 1e2
+
+
+#: Samples per chunk of the fast path: the temporaries of one chunk stay in cache.
+CHUNK = 16384
+
+
+def _chunks(n: int, size: int = CHUNK):
+    for s in range(0, n, size):
+        yield slice(s, min(s + size, n))
+
+
+#: sigma_1 range of the closed form: squares and cubes of the entries stay normal floats.
+_CLOSED_FORM_RANGE = (1e-90, 1e90)
+
+
+def _is_diagonal(arr: np.ndarray) -> bool:
+    """True if every matrix of the square batch ``arr`` (N, n, n) is exactly diagonal."""
+    n = arr.shape[1]
+    return not any(np.any(arr[:, i, j]) for i in range(n) for j in range(n) if i != j)
+
+
+def _sort_desc(cols: list[np.ndarray]) -> list[np.ndarray]:
+    """Per sample, the values of ``cols`` (k arrays) in descending order (a sorting network)."""
+    if len(cols) == 1:
+        return cols
+    if len(cols) == 2:
+        a, b = cols
+        return [np.maximum(a, b), np.minimum(a, b)]
+    if len(cols) == 3:
+        a, b, c = cols
+        hi, lo = np.maximum(a, b), np.minimum(a, b)
+        top, mid = np.maximum(hi, c), np.minimum(hi, c)
+        return [top, np.maximum(lo, mid), np.minimum(lo, mid)]
+    return list(-np.sort(-np.stack(cols, axis=1), axis=1).T)
+
+
+def _det3(a) -> np.ndarray:
+    """det of a 3x3 batch given as a[i][j] arrays (cofactor expansion along the first row)."""
+    return (
+        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+        - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+    )
+
+
+def det3(M: np.ndarray) -> np.ndarray:
+    """Signed determinants of a (N, 3, 3) batch, written out (numpy's det costs ~0.3 us each)."""
+    a = [[M[:, i, j] for j in range(3)] for i in range(3)]
+    return _det3(a)
+
+
+def _closed_form_3x3(a) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Singular values of 3x3 matrices given as a[i][j] arrays of shape (N,), with the mask of
+    the samples where the closed form is trusted (see CLOSED_FORM_GAP, CLOSED_FORM_COND).
+
+    Eigenvalues l1 >= l2 >= l3 of A = M^T M by the trigonometric formula for symmetric 3x3
+    matrices (Smith 1961), sigma_1,2 = sqrt(l1,2), and sigma_3 = |det M| / (sigma_1 sigma_2):
+    det M has a small relative error where sqrt(l3) would lose digits to cancellation.
+    Returns ``([s1, s2, s3], det M, ok)``.
+    """
+    with np.errstate(all="ignore"):  # out-of-range samples are caught by the mask below
+        return _closed_form_3x3_unchecked(a)
+
+
+def _closed_form_3x3_unchecked(a):
+    A = {}
+    for i in range(3):
+        for j in range(i, 3):
+            A[i, j] = a[0][i] * a[0][j] + a[1][i] * a[1][j] + a[2][i] * a[2][j]
+    a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
+    q = (A[0, 0] + A[1, 1] + A[2, 2]) / 3.0
+    d0, d1, d2 = A[0, 0] - q, A[1, 1] - q, A[2, 2] - q
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    p2 = (d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0
+    p = np.sqrt(p2)
+    detB = d0 * (d1 * d2 - a12 * a12) - a01 * (a01 * d2 - a12 * a02) + a02 * (a01 * a12 - d1 * a02)
+    r = detB / (2.0 * p2 * p)
+    r = np.clip(np.nan_to_num(r, nan=1.0), -1.0, 1.0)
+    phi = np.arccos(r) / 3.0
+    l1 = q + 2.0 * p * np.cos(phi)
+    l3 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    l2 = 3.0 * q - l1 - l3
+    det = _det3(a)
+    s1 = np.sqrt(np.maximum(l1, 0.0))
+    s2 = np.sqrt(np.maximum(l2, 0.0))
+    s3 = np.abs(det) / (s1 * s2)
+    gap = CLOSED_FORM_GAP * l1
+    ok = (l1 - l2 > gap) & (l2 - l3 > gap) & (s3 * CLOSED_FORM_COND > s1)
+    ok &= (s1 > _CLOSED_FORM_RANGE[0]) & (s1 < _CLOSED_FORM_RANGE[1])  # no over/underflow
+    return [s1, s2, s3], det, ok
+
+
+def singular_values_fast(M: np.ndarray) -> np.ndarray:
+    """Singular values of each matrix of a batch, descending, as :func:`singular_values` but
+    by closed forms where they are exact and with the SVD elsewhere.
+
+    - an exactly diagonal square matrix: |diagonal| sorted (exact);
+    - a 3x3 matrix: :func:`_closed_form_3x3` where trusted, the SVD elsewhere;
+    - any other shape: the SVD.
+
+    Agrees with :func:`singular_values` to ~1e-13 relative (tests: ``tests/test_batch.py``).
+
+    Returns:
+        Shape (N, k), k = min(m, n).
+    """
+    return singular_values_and_det(M)[0]
+
+
+def singular_values_and_det(
+    M: np.ndarray, chunk: int = CHUNK
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`singular_values_fast` and, for a square batch, the signed determinants (the
+    closed form where trusted, ``numpy.linalg.det`` elsewhere; None if not square).
+
+    Works through chunks of ``chunk`` samples; the singular values returned are an (N, k) view
+    of a (k, N) buffer.
+    """
+    arr = np.asarray(M, dtype=float) if isinstance(M, np.ndarray) else _as_batch(M)
+    if arr.ndim != 3 or arr.shape[1] == 0 or arr.shape[2] == 0:
+        arr = _as_batch(M)
+    N, m, n = arr.shape
+    k = min(m, n)
+    S = np.empty((k, N))
+    det = np.empty(N) if m == n else None
+    diagonal = m == n and _is_diagonal(arr)
+    for sl in _chunks(N, chunk):
+        sub = arr[sl]
+        if not np.isfinite(sub).all():
+            _as_batch(M)  # raises InputError naming the first bad sample
+        if diagonal:
+            d = [sub[:, i, i] for i in range(n)]
+            S[:, sl] = _sort_desc([np.abs(x) for x in d])
+            prod = d[0]
+            with np.errstate(over="ignore", under="ignore"):  # inf or 0, as numpy's det
+                for x in d[1:]:
+                    prod = prod * x
+            det[sl] = prod
+        elif (m, n) == (3, 3):
+            a = [[sub[:, i, j] for j in range(3)] for i in range(3)]
+            sv, dt, ok = _closed_form_3x3(a)
+            S[:, sl] = sv
+            det[sl] = dt
+            bad = np.flatnonzero(~ok)
+            if len(bad):
+                S[:, sl.start + bad] = np.linalg.svd(sub[bad], compute_uv=False).T
+                with np.errstate(over="ignore", under="ignore"):
+                    det[sl.start + bad] = np.linalg.det(sub[bad])
+        else:
+            S[:, sl] = np.linalg.svd(sub, compute_uv=False).T
+            if det is not None:
+                with np.errstate(over="ignore", under="ignore"):
+                    det[sl] = np.linalg.det(sub)
+    return S.T, det
+
+
+def measures_from_sorted(
+    s: np.ndarray, kind: str = "velocity", rtol: float | None = None, chunk: int = CHUNK
+) -> EllipsoidMeasures:
+    """:func:`measures_from_singular_values` for rows already sorted descending, without the
+    sort and, where no product can over- or underflow, without the logarithms. Equal to it
+    within a few ulps."""
+    _check_kind(kind)
+    N, k = s.shape
+    if rtol is None:
+        rtol = k * np.finfo(float).eps
+    out = {name: np.empty(N) for name in ("yoshikawa", "condition", "isotropy", "eccentricity")}
+    singular = np.empty(N, dtype=bool)
+    c = unit_ball_volume(k)
+    bound = 10.0 ** (290 // k)  # a product of k factors within [1/bound, bound] is safe
+    for sl in _chunks(N, chunk):
+        s1, sk = s[sl, 0], s[sl, -1]
+        sing = sk <= rtol * s1
+        singular[sl] = sing
+        if sing.any():
+            regular = ~sing
+            iso = np.zeros(len(s1))
+            np.divide(sk, s1, out=iso, where=regular)
+            cond = np.full(len(s1), np.inf)
+            np.divide(s1, sk, out=cond, where=regular)
+        else:
+            iso, cond = sk / s1, s1 / sk
+        out["isotropy"][sl], out["condition"][sl] = iso, cond
+        out["eccentricity"][sl] = np.sqrt((1.0 - iso) * (1.0 + iso))
+        safe = (sk > 1.0 / bound) & (s1 < bound)
+        with np.errstate(over="ignore", under="ignore"):  # unsafe samples are redone below
+            prod = s1 * s[sl, 1] if k > 1 else s1.copy()
+            for i in range(2, k):
+                prod *= s[sl, i]
+            vol = c * prod if kind == "velocity" else c / np.where(safe, prod, 1.0)
+        unsafe = np.flatnonzero(~safe)
+        if len(unsafe):
+            vol[unsafe] = measures_from_singular_values(s[sl][unsafe], kind, rtol).yoshikawa
+        vol[sing] = 0.0 if kind == "velocity" else np.inf
+        out["yoshikawa"][sl] = vol
+    return EllipsoidMeasures(singular=singular, **out)
+
+
+def ellipsoid_measures_fast(s: np.ndarray, shape: tuple[int, int], kind: str = "velocity"):
+    """:func:`ellipsoid_measures` from singular values ``s`` (N, k) sorted descending, e.g. from
+    :func:`singular_values_fast`, of matrices of shape ``shape`` (m, n): the same rtol."""
+    return measures_from_sorted(s, kind, max(shape) * np.finfo(float).eps)

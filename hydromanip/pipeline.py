@@ -8,11 +8,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .arm import Arm
-from .dynamics import actuator_forces, joint_torques, rod_velocities
+from .dynamics import actuator_forces, joint_torques, rod_velocities, start_joint_torques
 from .feasibility import feasibility
 from .hydraulics import Hydraulics, bernoulli_ratio, hydraulics, power_maps, power_pressure
 from .kinematics import KinematicsBatch, evaluate
-from .measures import EllipsoidMeasures, ellipsoid_measures
+from .measures import (
+    EllipsoidMeasures,
+    ellipsoid_measures,
+    ellipsoid_measures_fast,
+    singular_values_and_det,
+)
 from .trajectory import Circle, JointTrajectory, Task, track
 
 #: The four ellipsoids, as column prefixes: (mapping, kind).
@@ -103,24 +108,63 @@ def _det(M: np.ndarray) -> np.ndarray:
     return np.sqrt(np.abs(np.linalg.det(M @ np.swapaxes(M, 1, 2))))
 
 
+def _measures(kin: KinematicsBatch, K_L: np.ndarray, K: np.ndarray, method: str, sJ=None):
+    """The four ellipsoids' measures and det J, det K_L: by the SVD and numpy's det ("loop",
+    the reference) or by :func:`hydromanip.measures.singular_values_and_det` (closed forms
+    where exact, the SVD elsewhere; equal to ~1e-13 relative)."""
+    if method == "loop":
+        measures = {
+            "mve": ellipsoid_measures(kin.J, "velocity"),
+            "mfe": ellipsoid_measures(kin.J, "force"),
+            "mpe": ellipsoid_measures(K_L, "velocity"),
+            "mpe_nl": ellipsoid_measures(K, "velocity"),
+        }
+        return measures, _det(kin.J), np.linalg.det(K_L)
+    sJ, det_J = singular_values_and_det(kin.J) if sJ is None else sJ
+    sKL, det_KL = singular_values_and_det(K_L)
+    sK, _ = singular_values_and_det(K)
+    measures = {
+        "mve": ellipsoid_measures_fast(sJ, kin.J.shape[1:], "velocity"),
+        "mfe": ellipsoid_measures_fast(sJ, kin.J.shape[1:], "force"),
+        "mpe": ellipsoid_measures_fast(sKL, K_L.shape[1:], "velocity"),
+        "mpe_nl": ellipsoid_measures_fast(sK, K.shape[1:], "velocity"),
+    }
+    if det_J is None:
+        det_J = _det(kin.J)
+    return measures, det_J, det_KL
+
+
 def analyse_trajectory(
-    arm: Arm, circle: Circle, traj: JointTrajectory, power_pressure_variant: str = "supply"
+    arm: Arm,
+    circle: Circle,
+    traj: JointTrajectory,
+    power_pressure_variant: str = "supply",
+    method: str = "auto",
 ) -> Result:
-    """Kinematics, dynamics, hydraulics and measures of a given joint trajectory."""
-    kin = evaluate(arm, traj.q, traj.task.rows)
-    kin = replace(kin, J=kin.J * traj.task.weights[:, None])
-    tau = joint_torques(arm, traj.q, traj.dq, traj.ddq)
+    """Kinematics, dynamics, hydraulics and measures of a given joint trajectory.
+
+    ``method`` "loop" is the straightforward reference (a Pinocchio call per sample for the
+    kinematics and the dynamics, the SVD for every measure); "auto" evaluates all samples at
+    once (:mod:`hydromanip.batch`, Pinocchio's rneaInParallel, closed-form measures where
+    exact) and agrees with it to ~1e-13 relative (``tests/test_batch.py``).
+    """
+    if method != "loop":  # the RNEA runs on the other cores meanwhile (it frees the GIL)
+        pending_tau = start_joint_torques(arm, traj.q, traj.dq, traj.ddq)
+    kin = evaluate(arm, traj.q, traj.task.rows, method=method)
+    weights = traj.task.weights
+    if method == "loop" or not np.all(weights == 1.0):
+        kin = replace(kin, J=kin.J * weights[:, None])
+    if method == "loop":
+        tau = joint_torques(arm, traj.q, traj.dq, traj.ddq, method=method)
+    else:
+        sJ = singular_values_and_det(kin.J)
+        tau = pending_tau()
     F = actuator_forces(kin.D, tau)
     v = rod_velocities(kin.D, traj.dq)
     hyd = hydraulics(arm, F, v)
     P_p = power_pressure(arm, hyd, power_pressure_variant)
     K_L, K = power_maps(kin.D, hyd, P_p, v)
-    measures = {
-        "mve": ellipsoid_measures(kin.J, "velocity"),
-        "mfe": ellipsoid_measures(kin.J, "force"),
-        "mpe": ellipsoid_measures(K_L, "velocity"),
-        "mpe_nl": ellipsoid_measures(K, "velocity"),
-    }
+    measures, det_J, det_KL = _measures(kin, K_L, K, method, None if method == "loop" else sJ)
     feasible, report = feasibility(arm, traj.q, kin.L, hyd)
     return Result(
         arm=arm,
@@ -134,8 +178,8 @@ def analyse_trajectory(
         K_L=K_L,
         K=K,
         measures=measures,
-        det_J=_det(kin.J),
-        det_KL=np.linalg.det(K_L),
+        det_J=det_J,
+        det_KL=det_KL,
         feasible=feasible,
         feasibility=report,
         kb_ratio=bernoulli_ratio(hyd, P_p, v),
@@ -148,8 +192,10 @@ def analyse_circle(
     circle: Circle | None = None,
     power_pressure_variant: str = "supply",
     task: Task | None = None,
+    method: str = "auto",
 ) -> Result:
-    """Follow ``circle`` (default: DESIGN.md's) in the ``task`` space and analyse the motion."""
+    """Follow ``circle`` (default: DESIGN.md's) in the ``task`` space and analyse the motion
+    (``method``: see :func:`analyse_trajectory`)."""
     circle = circle or Circle()
     traj = track(arm, circle, task)
-    return analyse_trajectory(arm, circle, traj, power_pressure_variant)
+    return analyse_trajectory(arm, circle, traj, power_pressure_variant, method)

@@ -1,0 +1,338 @@
+"""Forward kinematics and point Jacobians of a whole batch of configurations at once.
+
+Pinocchio evaluates one configuration per call; a Python loop over 10^6 samples costs seconds.
+This module reads the joint tree from the Pinocchio model once (joint placements, axes,
+supports) into a :class:`Chain`, and evaluates it for a chunk of samples with numpy: the
+textbook geometric Jacobian, column k of a point p being a_k x (p - o_k) for a revolute joint
+and a_k for a prismatic one (a_k the joint axis and o_k its origin, in the world frame; the
+LOCAL_WORLD_ALIGNED convention). Tests hold it equal to Pinocchio's per-sample results.
+
+Layout: structure of arrays, the batch on the last (contiguous) axis. A 3-vector is a list of
+3 entries and a rotation a 3x3 nested list; each entry is either a Python float (a constant
+of the model, such as the 0 and 1 of an axis-aligned joint) or a float array of shape (N,).
+The small algebra below folds the constants while the expressions are built, so products
+with 0 and 1 cost nothing: for an arm with axis-aligned joints the result is as cheap as the
+hand-written closed form, and it is still generic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+#: An entry of a batch vector or matrix: a constant or an array over the batch.
+Value = float | np.ndarray
+Vec = list  # [Value, Value, Value]
+Mat = list  # [[Value] * 3] * 3
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+IDENTITY: Mat = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+ZERO: Vec = [0.0, 0.0, 0.0]
+
+
+class UnsupportedJointError(NotImplementedError):
+    """A joint type the batch evaluator does not handle (the caller falls back to Pinocchio)."""
+
+
+# --- constant-folding algebra on Values -------------------------------------------------
+
+
+def _const(a: Value) -> bool:
+    return not isinstance(a, np.ndarray)
+
+
+def mul(a: Value, b: Value) -> Value:
+    """a * b, folding 0, 1 and -1 constants."""
+    if _const(a):
+        if a == 0.0:
+            return 0.0
+        if a == 1.0:
+            return b
+        if a == -1.0:
+            return -b
+    if _const(b):
+        if b == 0.0:
+            return 0.0
+        if b == 1.0:
+            return a
+        if b == -1.0:
+            return -a
+    return a * b
+
+
+def add(a: Value, b: Value) -> Value:
+    """a + b, folding 0 constants."""
+    if _const(a) and a == 0.0:
+        return b
+    if _const(b) and b == 0.0:
+        return a
+    return a + b
+
+
+def sub(a: Value, b: Value) -> Value:
+    """a - b, folding 0 constants."""
+    if _const(b) and b == 0.0:
+        return a
+    if _const(a) and a == 0.0:
+        return -b
+    return a - b
+
+
+def dot(u: Vec, v: Vec) -> Value:
+    """u . v of two 3-vectors."""
+    return add(add(mul(u[0], v[0]), mul(u[1], v[1])), mul(u[2], v[2]))
+
+
+def cross(a: Vec, b: Vec) -> Vec:
+    """a x b of two 3-vectors."""
+    return [
+        sub(mul(a[1], b[2]), mul(a[2], b[1])),
+        sub(mul(a[2], b[0]), mul(a[0], b[2])),
+        sub(mul(a[0], b[1]), mul(a[1], b[0])),
+    ]
+
+
+def vsub(a: Vec, b: Vec) -> Vec:
+    """a - b of two 3-vectors."""
+    return [sub(x, y) for x, y in zip(a, b, strict=True)]
+
+
+def matvec(R: Mat, v: Vec) -> Vec:
+    """R v."""
+    return [dot(row, v) for row in R]
+
+
+def matmul(A: Mat, B: Mat) -> Mat:
+    """A B of two 3x3 matrices."""
+    cols = [[B[0][j], B[1][j], B[2][j]] for j in range(3)]
+    return [[dot(A[i], cols[j]) for j in range(3)] for i in range(3)]
+
+
+def as_array(a: Value, n: int) -> np.ndarray:
+    """``a`` as an array of shape (n,) (a constant is broadcast)."""
+    return np.broadcast_to(np.asarray(a, float), (n,)) if _const(a) else a
+
+
+# --- the joint tree ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Joint:
+    parent: int
+    rotation: Mat  # placement in the parent joint frame (constants)
+    translation: Vec
+    kind: str  # "revolute" | "continuous" | "prismatic"
+    axis: Vec  # unit axis in the joint frame (constants)
+    aligned: str | None  # "X" | "Y" | "Z" (positive axis) or None
+    idx_q: int
+    idx_v: int
+
+
+def _joint_kind(jmodel) -> tuple[str, tuple[float, float, float], str | None]:
+    """('revolute' | 'continuous' | 'prismatic', unit axis in the joint frame, aligned name)."""
+    name = jmodel.shortname()
+    for prefix, kind in (
+        ("JointModelRUB", "continuous"),
+        ("JointModelR", "revolute"),
+        ("JointModelP", "prismatic"),
+    ):
+        suffix = name[len(prefix) :]
+        if name.startswith(prefix) and suffix in _AXES:
+            return kind, _AXES[suffix], suffix
+    if name == "JointModelRevoluteUnaligned":
+        return "revolute", tuple(float(x) for x in jmodel.extract().axis), None
+    if name == "JointModelPrismaticUnaligned":
+        return "prismatic", tuple(float(x) for x in jmodel.extract().axis), None
+    raise UnsupportedJointError(f"joint type {name} is not supported by the batch evaluator")
+
+
+def _constants(a) -> list:
+    a = np.asarray(a, float)
+    return [float(x) for x in a] if a.ndim == 1 else [[float(x) for x in r] for r in a]
+
+
+def _rotation(axis: Vec, aligned: str | None, c: Value, s: Value) -> Mat:
+    """Rot(axis, angle) from c = cos, s = sin; exact 0/1 constants for an aligned axis."""
+    if aligned == "X":
+        return [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+    if aligned == "Y":
+        return [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    if aligned == "Z":
+        return [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    # Rodrigues: cos I + sin K + (1 - cos) a a^T, K the cross-product matrix of a
+    x, y, z = axis
+    K = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
+    omc = 1.0 - c
+    return [
+        [
+            add(add(c if i == j else 0.0, mul(s, K[i][j])), mul(omc, axis[i] * axis[j]))
+            for j in range(3)
+        ]
+        for i in range(3)
+    ]
+
+
+@dataclass(frozen=True)
+class Poses:
+    """World poses of every joint over a chunk of samples (joint 0 is the universe).
+
+    Attributes:
+        R: Per joint, the rotation (3x3 nested list of Values).
+        p: Per joint, the origin [m] (list of 3 Values).
+        axis: Per joint, the world joint axis (zeros for the universe).
+        n: Number of samples.
+    """
+
+    R: list
+    p: list
+    axis: list
+    n: int
+
+
+class Chain:
+    """The joint tree of a Pinocchio model, read once, for batch evaluation.
+
+    Raises:
+        UnsupportedJointError: For joint types other than 1-DOF revolute, continuous, prismatic.
+    """
+
+    def __init__(self, model: pin.Model):
+        self.model = model
+        self.nv = model.nv
+        self.nq = model.nq
+        joints = [None]
+        for j in range(1, model.njoints):
+            jm, M = model.joints[j], model.jointPlacements[j]
+            kind, axis, aligned = _joint_kind(jm)
+            joints.append(
+                _Joint(
+                    parent=int(model.parents[j]),
+                    rotation=_constants(M.rotation),
+                    translation=_constants(M.translation),
+                    kind=kind,
+                    axis=list(axis),
+                    aligned=aligned,
+                    idx_q=int(jm.idx_q),
+                    idx_v=int(jm.idx_v),
+                )
+            )
+        self.joints = joints
+        self.supports = [list(model.supports[j])[1:] for j in range(model.njoints)]
+
+    def poses(self, q: np.ndarray) -> Poses:
+        """Joint poses at the configurations ``q`` of shape (nq, N) (batch on the last axis)."""
+        n = q.shape[1]
+        R: list = [IDENTITY]
+        p: list = [ZERO]
+        axes: list = [ZERO]
+        for jt in self.joints[1:]:
+            Rp, pp = R[jt.parent], p[jt.parent]
+            Rpm = matmul(Rp, jt.rotation)
+            pj = [add(a, b) for a, b in zip(pp, matvec(Rp, jt.translation), strict=True)]
+            a = matvec(Rpm, jt.axis)
+            if jt.kind == "prismatic":
+                qv = q[jt.idx_q]
+                pj = [add(x, mul(ai, qv)) for x, ai in zip(pj, a, strict=True)]
+                Rj = Rpm
+            else:
+                if jt.kind == "continuous":
+                    c, s = q[jt.idx_q], q[jt.idx_q + 1]
+                else:
+                    c, s = np.cos(q[jt.idx_q]), np.sin(q[jt.idx_q])
+                Rj = matmul(Rpm, _rotation(jt.axis, jt.aligned, c, s))
+            R.append(Rj)
+            p.append(pj)
+            axes.append(a)
+        return Poses(R=R, p=p, axis=axes, n=n)
+
+    def frame_position(self, poses: Poses, frame_id: int) -> Vec:
+        """World position [m] of frame ``frame_id`` (3 Values)."""
+        f = self.model.frames[frame_id]
+        j = f.parentJoint
+        t = _constants(f.placement.translation)
+        return [add(a, b) for a, b in zip(poses.p[j], matvec(poses.R[j], t), strict=True)]
+
+    def point_jacobian(
+        self, poses: Poses, joint: int, point: Vec, angular: bool = False
+    ) -> dict[int, Vec]:
+        """Non-zero columns of the LOCAL_WORLD_ALIGNED Jacobian of a point on ``joint``.
+
+        Returns:
+            Velocity index -> column (3 linear entries, then 3 angular if ``angular``).
+        """
+        cols = {}
+        for k in self.supports[joint]:
+            jt, a = self.joints[k], poses.axis[k]
+            if jt.kind == "prismatic":
+                col = list(a) + ([0.0, 0.0, 0.0] if angular else [])
+            else:
+                col = cross(a, vsub(point, poses.p[k])) + (list(a) if angular else [])
+            cols[jt.idx_v] = col
+        return cols
+
+    def length_gradient(self, poses: Poses, base_frame: int, rod_frame: int):
+        """Length L = |p_rod - p_base| of a pin-to-pin actuator and its row dL/dq.
+
+        dL/dq = u^T (J_rod - J_base)[:3], u = (p_rod - p_base) / L. A joint that moves both pins
+        moves them rigidly and contributes exactly 0 (u . (a x d) = 0 for d parallel to u), so
+        only the joints that support one pin and not the other are evaluated.
+
+        Returns:
+            ``(base, rod, L, row)``: pin positions (3 Values each), L (Value) and
+            row: velocity index -> Value (the non-zero entries).
+        """
+        frames = self.model.frames
+        jb, jr = frames[base_frame].parentJoint, frames[rod_frame].parentJoint
+        base = self.frame_position(poses, base_frame)
+        rod = self.frame_position(poses, rod_frame)
+        d = vsub(rod, base)
+        length = np.sqrt(dot(d, d))
+        u = [x / length for x in d]
+        sb, sr = set(self.supports[jb]), set(self.supports[jr])
+        row: dict[int, Value] = {}
+        for k, point, sign in [(k, rod, 1.0) for k in self.supports[jr] if k not in sb] + [
+            (k, base, -1.0) for k in self.supports[jb] if k not in sr
+        ]:
+            jt, a = self.joints[k], poses.axis[k]
+            col = a if jt.kind == "prismatic" else cross(a, vsub(point, poses.p[k]))
+            val = dot(u, col)
+            row[jt.idx_v] = val if sign > 0 else -val
+        return base, rod, length, row
+
+
+def chunks(n: int, size: int):
+    """Slices of ``range(n)`` of at most ``size`` samples."""
+    for s in range(0, n, size):
+        yield slice(s, min(s + size, n))
+
+
+_malloc_tuned = False
+
+
+def tune_malloc(threshold: int = 64 << 20) -> None:
+    """Keep freed numpy temporaries in the heap (glibc only; once per process).
+
+    glibc serves blocks of >= 128 KiB by mmap and gives them back on free, and trims the heap
+    top eagerly, so every temporary array of a chunk page-faults anew: the batch evaluators run
+    ~1.7x slower. Raising M_MMAP_THRESHOLD and M_TRIM_THRESHOLD to ``threshold`` bytes keeps
+    up to that much freed memory for reuse. Set HYDROMANIP_NO_MALLOPT=1 to leave malloc alone.
+    """
+    global _malloc_tuned
+    if _malloc_tuned:
+        return
+    _malloc_tuned = True
+    import ctypes
+    import os
+    import sys
+
+    if not sys.platform.startswith("linux") or os.environ.get("HYDROMANIP_NO_MALLOPT"):
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3
+        libc.mallopt(m_mmap_threshold, threshold)
+        libc.mallopt(m_trim_threshold, 2 * threshold)
+    except (OSError, AttributeError):  # not glibc: nothing to tune
+        pass

@@ -1,0 +1,432 @@
+"""Benchmark of the analysis of the paper's arm: samples/s of each stage and of the whole, for
+N = 10^3 .. 10^6 samples, against (a) the straightforward per-sample loop over Pinocchio and
+numpy and (b) roboticstoolbox-python where it is installed (``pip install -e ".[bench]"``).
+
+    python scripts/bench.py [--sizes 1e3,1e4,1e5,1e6] [--repeats 5] [--json FILE] [--quick]
+
+Every figure is the median of ``--repeats`` timed runs after one untimed warm-up run. The
+baselines are timed on at most ``--loop-max`` / ``--rtb-max`` samples of the same trajectory
+(their cost per sample does not depend on N) and the ratios compare samples per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import pinocchio as pin  # noqa: E402
+import scipy  # noqa: E402
+
+from hydromanip import analysis, pipeline  # noqa: E402
+from hydromanip.actuators import load_actuators  # noqa: E402
+from hydromanip.arm import build_arm  # noqa: E402
+from hydromanip.dynamics import actuator_forces, joint_torques, rod_velocities  # noqa: E402
+from hydromanip.feasibility import feasibility  # noqa: E402
+from hydromanip.hydraulics import (  # noqa: E402
+    bernoulli_ratio,
+    hydraulics,
+    power_maps,
+    power_pressure,
+)
+from hydromanip.kinematics import evaluate  # noqa: E402
+from hydromanip.robot import DEFAULT_ACTUATORS, load_robot  # noqa: E402
+from hydromanip.trajectory import Circle, track  # noqa: E402
+
+STAGES = ("trajectory", "kinematics", "dynamics", "hydraulics", "measures", "analysis")
+
+
+def timed(fn, repeats: int) -> tuple[float, object]:
+    """Median wall time [s] of ``repeats`` calls after one warm-up call, and the last result."""
+    out = fn()
+    times = []
+    for _ in range(repeats):
+        out = None  # free the previous result first: one result alive at a time
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times)), out
+
+
+def machine() -> dict:
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "pinocchio": pin.__version__,
+    }
+    try:
+        import roboticstoolbox
+
+        versions["roboticstoolbox-python"] = roboticstoolbox.__version__
+    except ImportError:
+        versions["roboticstoolbox-python"] = None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "system": f"{platform.system()} {platform.release()}",
+        "versions": versions,
+        "threads_rnea": int(os.environ.get("HYDROMANIP_THREADS", os.cpu_count() or 1)),
+        "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
+    }
+
+
+def trajectory_of(arm, traj, circle, n: int):
+    """``traj`` repeated lap after lap to ``n`` samples (the analysis cost does not depend on
+    the values; the laps are whole, so the tiled motion is the periodic motion itself)."""
+    idx = np.arange(n) % len(traj.t)
+    fields = {k: getattr(traj, k)[idx] for k in ("q", "dq", "ddq", "x_ref", "dx_ref")}
+    damped = None if traj.damped is None else traj.damped[idx]
+    return dataclasses.replace(traj, t=np.arange(n) / circle.rate, damped=damped, **fields)
+
+
+def fast_stages(arm, circle, traj, repeats: int, analysis_max: int) -> dict:
+    """Seconds of each fast stage on ``traj`` (the stages chained as the pipeline does)."""
+    q, dq, ddq = traj.q, traj.dq, traj.ddq
+    out = {}
+    out["kinematics"], kin = timed(lambda: evaluate(arm, q), repeats)
+
+    def dyn():
+        tau = joint_torques(arm, q, dq, ddq)
+        return tau, actuator_forces(kin.D, tau), rod_velocities(kin.D, dq)
+
+    out["dynamics"], (_, F, v) = timed(dyn, repeats)
+
+    def hyd():
+        h = hydraulics(arm, F, v)
+        P_p = power_pressure(arm, h)
+        K_L, K = power_maps(kin.D, h, P_p, v)
+        feasibility(arm, q, kin.L, h)
+        bernoulli_ratio(h, P_p, v)
+        return K_L, K
+
+    out["hydraulics"], (K_L, K) = timed(hyd, repeats)
+    out["measures"], _ = timed(lambda: pipeline._measures(kin, K_L, K, "auto"), repeats)
+    out["whole"], result = timed(lambda: pipeline.analyse_trajectory(arm, circle, traj), repeats)
+    cols = result.columns()
+    m = min(len(q), analysis_max)
+    measures = {k: v[:m] for k, v in cols.items() if k.startswith(("mve_", "mfe_", "mpe", "det_"))}
+    t, _ = timed(lambda: analysis.analyse(measures, cols["P_pump"][:m], circle.rate), 1)
+    out["analysis"] = t * len(q) / m  # per-sample rate measured on m samples
+    out["analysis_samples"] = m
+    return out, result
+
+
+def minimal_loop(arm, traj, n: int) -> float:
+    """Seconds per sample of the leanest per-sample loop: frame Jacobian + rnea."""
+    model, data = arm.model, arm.data
+    fid = arm.robot.ee_id
+    q, dq, ddq = traj.q[:n], traj.dq[:n], traj.ddq[:n]
+
+    def run():
+        for k in range(n):
+            pin.computeFrameJacobian(model, data, q[k], fid, pin.LOCAL_WORLD_ALIGNED)
+            pin.rnea(model, data, q[k], dq[k], ddq[k])
+
+    return timed(run, 2)[0] / n
+
+
+def rtb_loop(arm, traj, n: int) -> dict | None:
+    """Seconds per sample of roboticstoolbox-python: jacob0 + manipulability, and rne."""
+    try:
+        import roboticstoolbox as rtb
+    except ImportError:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "arm.urdf"
+        path.write_text(arm.robot.urdf)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            robot = rtb.Robot.URDF(str(path))
+    q, dq, ddq = traj.q[:n], traj.dq[:n], traj.ddq[:n]
+    ee = arm.robot.ee_frame
+
+    def kin():
+        for k in range(n):
+            J = robot.jacob0(q[k], end=ee)
+            robot.manipulability(J=J, axes="trans")
+
+    n_dyn = max(1, n // 4)  # rne is ~1 ms per sample
+
+    def dyn():
+        for k in range(n_dyn):
+            robot.rne(q[k], dq[k], ddq[k])
+
+    import contextlib
+    import io
+
+    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+        warnings.simplefilter("ignore")
+        t_kin = timed(kin, 2)[0] / n
+        t_dyn = timed(dyn, 1)[0] / n_dyn
+    return {
+        "jacob0_manipulability": t_kin,
+        "rne": t_dyn,
+        "whole": t_kin + t_dyn,
+        "samples": n,
+        "rne_samples": n_dyn,
+    }
+
+
+def max_difference(fast, ref) -> float:
+    """Largest relative difference over all timeseries columns (floor: 1e-3 of the column's
+    largest magnitude, as tests/test_batch.py)."""
+    worst = 0.0
+    cf, cr = fast.columns(), ref.columns()
+    for name, b in cr.items():
+        a, b = np.asarray(cf[name], float), np.asarray(b, float)
+        fin = np.isfinite(b)
+        if not fin.any():
+            continue
+        scale = np.maximum(np.abs(b[fin]), 1e-3 * np.abs(b[fin]).max())
+        scale[scale == 0] = 1.0
+        worst = max(worst, float((np.abs(a[fin] - b[fin]) / scale).max()))
+    return worst
+
+
+def shell_timing(cmd: list[str], repeats: int) -> dict:
+    """Median wall time [s] of a command (imports and file writing included)."""
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        subprocess.run(
+            cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        times.append(time.perf_counter() - t)
+    return {"seconds": float(np.median(times)), "runs": times}
+
+
+MAP_SNIPPET = """
+import sys, time, json
+from hydromanip.actuators import load_actuators
+from hydromanip.arm import build_arm
+from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.workspace_map import workspace_map
+arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+grid, n = sys.argv[1], int(float(sys.argv[2]))
+workspace_map(arm, grid, 4096)
+t = time.perf_counter(); m = workspace_map(arm, grid, n); dt = time.perf_counter() - t
+# the peak resident memory of this process image (ru_maxrss would include the parent's)
+status = open("/proc/self/status").read().split("VmHWM:")[1]
+rss = int(status.split()[0]) / 1024
+print(json.dumps({"seconds": dt, "configurations": m.info["configurations"], "max_rss_MB": rss}))
+"""
+
+
+def map_timing(grid: str, n: float, repeats: int) -> dict:
+    runs = []
+    for _ in range(repeats):
+        res = subprocess.run(
+            [sys.executable, "-c", MAP_SNIPPET, grid, str(n)],
+            check=True,
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+        )
+        runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+    out = runs[0] | {"seconds": float(np.median([r["seconds"] for r in runs]))}
+    out["max_rss_MB"] = max(r["max_rss_MB"] for r in runs)
+    out["per_second"] = out["configurations"] / out["seconds"]
+    return out
+
+
+def fmt_rate(x: float | None) -> str:
+    if x is None:
+        return "-"
+    for unit, scale in (("M", 1e6), ("k", 1e3)):
+        if x >= scale:
+            return f"{x / scale:.3g}{unit}"
+    return f"{x:.3g}"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--sizes", default="1e3,1e4,1e5,1e6", help="N values (comma separated)")
+    p.add_argument("--repeats", type=int, default=5, help="timed runs per figure (median)")
+    p.add_argument("--json", type=Path, help="write the results to this JSON file")
+    p.add_argument("--loop-max", type=float, default=2e4, help="samples of baseline (a)")
+    p.add_argument("--rtb-max", type=float, default=400, help="samples of baseline (b)")
+    p.add_argument("--track-max", type=float, default=1e4, help="samples of track() timed")
+    p.add_argument("--analysis-max", type=float, default=2e5, help="samples of the correlation")
+    p.add_argument("--no-map", action="store_true", help="skip hydromanip map timings")
+    p.add_argument("--no-cli", action="store_true", help="skip the run_circle.py timing")
+    p.add_argument("--quick", action="store_true", help="sizes 1e3,1e4; 2 repeats; small maps")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.sizes, args.repeats = "1e3,1e4", 2
+    sizes = [int(float(s)) for s in args.sizes.split(",")]
+    info = machine()
+    print(
+        f"machine: {info['cpu']}, {info['cores']} cores, {info['system']}, load average "
+        f"{' '.join(map(str, info['load_average_at_start']))} (other work slows every row)"
+    )
+    print("versions: " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()))
+    arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+    base_circle = Circle()
+
+    # trajectory generation: track() of one lap at the rate giving track-max samples
+    n_track = int(args.track_max)
+    circle_t = Circle(laps=1, rate=n_track / base_circle.period)
+    t_track, lap = timed(lambda: track(arm, circle_t), max(1, min(args.repeats, 3)))
+    track_rate = n_track / t_track
+    print(
+        f"trajectory (track, RK4 IK): {n_track} samples in {t_track:.3f} s, "
+        f"{1e6 * t_track / n_track:.2f} us/sample"
+    )
+
+    results = {}
+    for n in sizes:
+        traj = trajectory_of(arm, lap, circle_t, n)
+        t, _ = fast_stages(arm, circle_t, traj, args.repeats, int(args.analysis_max))
+        rate = {
+            k: n / t[k]
+            for k in ("kinematics", "dynamics", "hydraulics", "measures", "analysis", "whole")
+        }
+        rate["trajectory"] = track_rate
+        entry = {"N": n, "seconds": t, "samples_per_s": rate}
+        nl = min(n, int(args.loop_max))
+        sub = trajectory_of(arm, lap, circle_t, nl)
+        t_loop, ref = timed(
+            lambda sub=sub: pipeline.analyse_trajectory(arm, circle_t, sub, method="loop"), 1
+        )
+        fast_sub = pipeline.analyse_trajectory(arm, circle_t, sub)
+        entry["loop"] = {
+            "samples": nl,
+            "samples_per_s": nl / t_loop,
+            "minimal_loop_samples_per_s": 1 / minimal_loop(arm, sub, min(nl, 5000)),
+            "max_relative_difference": max_difference(fast_sub, ref),
+        }
+        rtb = rtb_loop(arm, sub, min(nl, int(args.rtb_max)))
+        entry["rtb"] = None if rtb is None else rtb | {"samples_per_s": 1 / rtb["whole"]}
+        results[n] = entry
+        print(
+            f"N = {n}: whole {fmt_rate(rate['whole'])}/s, loop {fmt_rate(nl / t_loop)}/s, "
+            f"max rel diff {entry['loop']['max_relative_difference']:.1e}",
+            flush=True,
+        )
+
+    # the table: samples/s
+    def row(label, cell):
+        return f"{label:34s}" + "".join(f"{cell(results[n]):>12s}" for n in sizes)
+
+    def whole(r):
+        return r["samples_per_s"]["whole"]
+
+    head = f"{'stage':34s}" + "".join(f"{'N=' + f'{n:.0e}'.replace('+0', ''):>12s}" for n in sizes)
+    lines = [head, "-" * len(head)]
+    labels = {
+        "whole": "whole analysis (fast)",
+        "trajectory": f"trajectory (track, {n_track} samples)",
+        "analysis": "analysis (correlation)",
+    }
+    for stage in (*STAGES, "whole"):
+        lines.append(
+            row(labels.get(stage, stage), lambda r, s=stage: fmt_rate(r["samples_per_s"][s]))
+        )
+    have_rtb = all(results[n]["rtb"] for n in sizes)
+    lines += [
+        row("(a) per-sample loop, whole", lambda r: fmt_rate(r["loop"]["samples_per_s"])),
+        row(
+            "    minimal loop (frame J + rnea)",
+            lambda r: fmt_rate(r["loop"]["minimal_loop_samples_per_s"]),
+        ),
+        row(
+            "(b) roboticstoolbox-python",
+            lambda r: fmt_rate(r["rtb"]["samples_per_s"]) if have_rtb else "n/a",
+        ),
+        row("ratio fast / (a)", lambda r: f"{whole(r) / r['loop']['samples_per_s']:.1f}x"),
+        row(
+            "ratio fast / minimal loop",
+            lambda r: f"{whole(r) / r['loop']['minimal_loop_samples_per_s']:.1f}x",
+        ),
+    ]
+    if have_rtb:
+        lines.append(
+            row("ratio fast / (b)", lambda r: f"{whole(r) / r['rtb']['samples_per_s']:.0f}x")
+        )
+    lines.append(
+        row(
+            "max rel. difference fast vs (a)",
+            lambda r: f"{r['loop']['max_relative_difference']:.1e}",
+        )
+    )
+    table = "\n".join(lines)
+    print()
+    print(f"samples per second (median of {args.repeats} runs after a warm-up)")
+    print(table)
+    report = {
+        "machine": info,
+        "repeats": args.repeats,
+        "track": {"samples": n_track, "seconds": t_track, "us_per_sample": 1e6 * t_track / n_track},
+        "sizes": {str(n): r for n, r in results.items()},
+        "table": table,
+    }
+    if 10**4 in results and 10**6 in results:
+        lin = results[10**4]["samples_per_s"]["whole"] / results[10**6]["samples_per_s"]["whole"]
+        report["linearity_1e6_over_1e4"] = lin
+        print(f"per-sample time at 1e6 / at 1e4: {lin:.2f}")
+    if not args.no_map:
+        maps = {}
+        for grid, n in (("joint", 1e6), ("xz", 1e6), ("joint", 1e7)):
+            if args.quick:
+                n = n / 100
+            maps[f"{grid} {n:.0e}"] = map_timing(grid, n, 1 if n > 2e6 else min(3, args.repeats))
+            r = maps[f"{grid} {n:.0e}"]
+            print(
+                f"map {grid} grid, {r['configurations']} configurations: {r['seconds']:.2f} s "
+                f"({fmt_rate(r['per_second'])}/s), peak memory {r['max_rss_MB']:.0f} MB"
+            )
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [
+                sys.executable,
+                "-c",
+                "import sys; from hydromanip.cli import main; sys.exit(main(sys.argv[1:]))",
+                "map",
+                "--quiet",
+                "--out",
+                tmp,
+            ]
+            if args.quick:
+                cmd += ["--n", "10000"]
+            maps["command"] = shell_timing(cmd, min(3, args.repeats))
+        n_cmd = "10^4" if args.quick else "10^6"
+        print(f"hydromanip map ({n_cmd}, files included): {maps['command']['seconds']:.2f} s wall")
+        report["map"] = maps
+    if not args.no_cli:
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [sys.executable, "scripts/run_circle.py", "--no-viewer", "--quiet", "--out", tmp]
+            report["run_circle"] = shell_timing(cmd, min(3, args.repeats))
+        print(
+            f"run_circle.py --no-viewer (default circle): "
+            f"{report['run_circle']['seconds']:.2f} s wall"
+        )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"written {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

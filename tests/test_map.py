@@ -1,0 +1,163 @@
+"""``hydromanip map``: the fields equal the straightforward per-configuration computation
+(Pinocchio loop, SVD, matrix inverse, the hydraulics module), the xz slice's configurations
+put the end effector on the grid, and the command writes its files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hydromanip import workspace_map as wm
+from hydromanip.actuators import load_actuators
+from hydromanip.arm import build_arm
+from hydromanip.cli import main
+from hydromanip.hydraulics import hydraulics
+from hydromanip.kinematics import evaluate
+from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
+
+#: The map stores float32: 2^-24 ~ 6e-8 relative, so 1e-6 is rounding only.
+F32 = 1e-6
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+
+
+@pytest.fixture(scope="module")
+def jmap(arm):
+    return wm.joint_map(arm, n=9**3)
+
+
+def _grid_q(arm, wmap):
+    axes = [wmap.axes[name] for name in arm.robot.joint_names]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _pump(arm, J, D, e):
+    """Pump power p_s sum Q for the end-effector velocity e, by the hydraulics module."""
+    dq = np.linalg.solve(J, e[..., None])[..., 0]
+    v = np.einsum("kij,kj->ki", D, dq)
+    return hydraulics(arm, np.zeros_like(v), v).P_pump.sum(axis=1)
+
+
+def test_joint_map_equals_straightforward_measures(arm, jmap):
+    q = _grid_q(arm, jmap)
+    kin = evaluate(arm, q, method="loop")
+    s = np.linalg.svd(kin.J, compute_uv=False)
+    f = {k: v.ravel() for k, v in jmap.fields.items()}
+    np.testing.assert_allclose(f["mve_isotropy"], s[:, 2] / s[:, 0], rtol=F32)
+    ball = 4 / 3 * np.pi
+    np.testing.assert_allclose(f["mve_yoshikawa"], ball * s.prod(axis=1), rtol=F32)
+    np.testing.assert_allclose(f["mfe_yoshikawa"], ball / s.prod(axis=1), rtol=F32)
+    KL = arm.circuit.supply_pressure * arm.cap_area[None, :, None] * kin.D
+    sk = np.linalg.svd(KL, compute_uv=False)
+    np.testing.assert_allclose(f["mpe_isotropy"], sk[:, 2] / sk[:, 0], rtol=F32)
+    np.testing.assert_allclose(f["mpe_yoshikawa"], ball * sk.prod(axis=1), rtol=F32)
+    np.testing.assert_allclose(jmap.ee.reshape(3, -1).T, kin.x, rtol=0, atol=1e-6)
+    near = s[:, 2] / s[:, 0] < wm.NEAR_SINGULAR
+    np.testing.assert_array_equal(jmap.flags["near_singular"].ravel(), near)
+    L = kin.L
+    inside = (arm.closed_length <= L) & (arm.closed_length + arm.stroke >= L)
+    np.testing.assert_array_equal(jmap.flags["stroke_ok"].ravel(), inside.all(axis=1))
+    assert jmap.flags["near_singular"].any() and not jmap.flags["near_singular"].all()
+
+
+def test_pump_power_per_unit_speed_equals_hydraulics(arm, jmap):
+    """Worst direction: no sampled direction needs more, and the optimal inlet choice's
+    direction needs exactly that; mean: a 4000-point Fibonacci sphere average."""
+    q = _grid_q(arm, jmap)[::7]
+    kin = evaluate(arm, q, method="loop")
+    worst = jmap.fields["pump_worst"].ravel()[::7]
+    mean = jmap.fields["pump_mean"].ravel()[::7]
+    m = 4000
+    k = np.arange(m) + 0.5
+    z = 1 - 2 * k / m
+    phi = np.pi * (1 + 5**0.5) * k
+    dirs = np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], 1)
+    powers = np.stack([_pump(arm, kin.J, kin.D, np.broadcast_to(e, (len(q), 3))) for e in dirs])
+    assert (powers <= worst * (1 + F32)).all()
+    assert (powers.max(axis=0) >= worst * (1 - 2e-3)).all()  # 4000 directions: ~1e-3 apart
+    np.testing.assert_allclose(powers.mean(axis=0), mean, rtol=2e-3)
+    # the exact optimum: the direction of sum_i c_i g_i for the best inlet choice
+    G = kin.D @ np.linalg.inv(kin.J)
+    A_A, A_B = arm.cap_area, arm.annulus_area
+    best = np.zeros(len(q))
+    best_e = np.zeros((len(q), 3))
+    for choice in range(8):
+        c = np.array([A_A[i] if choice >> i & 1 else -A_B[i] for i in range(3)])
+        w = np.einsum("i,kij->kj", c, G)
+        norm = np.linalg.norm(w, axis=1)
+        better = norm > best
+        best[better], best_e[better] = norm[better], (w / norm[:, None])[better]
+    np.testing.assert_allclose(_pump(arm, kin.J, kin.D, best_e), worst, rtol=F32)
+
+
+def test_xz_slice_configurations_reach_the_grid_points(arm):
+    wmap = wm.xz_map(arm, n=40 * 40, y=0.0)
+    reach = wmap.reachable
+    assert 0.2 < reach.mean() < 0.9
+    q = wmap.q[:, reach].T.astype(float)
+    X, Z = np.meshgrid(wmap.axes["x"], wmap.axes["z"], indexing="ij")
+    target = np.stack([X[reach], np.zeros(reach.sum()), Z[reach]], axis=1)
+    x = evaluate(arm, q).x
+    assert np.abs(x - target).max() < 1e-6  # q is stored as float32 (~1e-7 rad)
+    assert (q >= arm.lower - 1e-6).all() and (q <= arm.upper + 1e-6).all()
+    assert np.isnan(wmap.fields["mve_isotropy"][~reach]).all()
+    assert np.isfinite(wmap.fields["pump_worst"][reach]).all()
+    # beyond the arm's full length nothing is reachable; the default circle's centre is
+    far = X > 0.133 + 0.549 + 0.342
+    assert not reach[far].any()
+    i, j = np.argmin(np.abs(wmap.axes["x"] - 0.8)), np.argmin(np.abs(wmap.axes["z"]))
+    assert reach[i, j]
+
+
+def test_xz_fields_equal_the_joint_space_evaluation(arm):
+    wmap = wm.xz_map(arm, n=30 * 30)
+    reach = wmap.reachable
+    q = wmap.q[:, reach].T.astype(float)
+    kin = evaluate(arm, q, method="loop")
+    s = np.linalg.svd(kin.J, compute_uv=False)
+    # q was rounded to float32 before this check: the measures move by ~1e-7 relative
+    np.testing.assert_allclose(wmap.fields["mve_isotropy"][reach], s[:, 2] / s[:, 0], rtol=1e-5)
+
+
+def test_map_command_writes_npz_json_and_figures(tmp_path, capsys):
+    out = tmp_path / "map"
+    assert main(["map", "--n", "1000", "--out", str(out), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+    with np.load(out / "map.npz") as npz:
+        assert set(wm.FIELDS) <= set(npz.files)
+        assert npz["mve_isotropy"].shape == (10, 10, 10)
+        info = json.loads(str(npz["info"]))
+    assert info["grid"] == "joint" and info["configurations"] == 1000
+    summary = json.loads((out / "map.json").read_text())
+    assert summary["fields"]["pump_worst"]["min"] > 0
+    for name, _, _ in wm.FIGURES:
+        png = (out / f"map_{name}.png").read_bytes()
+        assert png.startswith(b"\x89PNG")
+    assert main(["map", "--grid", "xz", "--n", "900", "--out", str(out)]) == 0
+    assert "configurations" in capsys.readouterr().out
+
+
+def test_map_command_rejects_bad_input_with_status_2(tmp_path, capsys):
+    assert main(["map", "--n", "2", "--out", str(tmp_path)]) == 2
+    assert "--n" in capsys.readouterr().err
+    assert main(["map", "--near-singular", "3", "--out", str(tmp_path)]) == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["map", "--grid", "polar"])
+    assert exc.value.code == 2
+
+
+def test_map_memory_is_bounded_by_its_outputs(arm):
+    """The working set does not grow with n: peak traced memory minus the outputs."""
+    import tracemalloc
+
+    tracemalloc.start()
+    wm.joint_map(arm, n=60**3)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    outputs = 60**3 * (4 * len(wm.FIELDS) + len(wm.FLAGS) + 12)
+    assert peak - outputs < 120e6, (peak, outputs)
