@@ -160,7 +160,7 @@ def _plot_lines(ax: Axes, t: np.ndarray, panel: _Panel) -> None:
     if t.size > 1:
         ax.set_xlim(t[0], t[-1])
     ax.grid(alpha=0.3)
-    # Outside the axes, so a legend never hides data (constrained layout makes room).
+    # Outside the axes, so a legend never hides data (the right margin holds them).
     ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
 
 
@@ -181,7 +181,13 @@ def _shade_infeasible(ax: Axes, t: np.ndarray, feasible: np.ndarray) -> None:
 
 def _new_figure(nrows: int, title: str) -> Figure:
     """Return an empty figure on an Agg canvas, sized for ``nrows`` rows of panels."""
-    fig = Figure(figsize=(_WIDTH, 1.0 + _ROW_HEIGHT * nrows), dpi=_DPI, layout="constrained")
+    height = 1.0 + _ROW_HEIGHT * nrows
+    fig = Figure(figsize=(_WIDTH, height), dpi=_DPI)
+    # Fixed margins (the right one holds the legends): a constrained layout costs more than
+    # drawing the whole figure, and these panels all have the same shape.
+    fig.subplots_adjust(
+        left=0.08, right=0.80, top=1 - 0.85 / height, bottom=0.5 / height, hspace=0.75, wspace=0.5
+    )
     FigureCanvasAgg(fig)
     fig.suptitle(title, fontweight="bold")
     return fig
@@ -232,7 +238,8 @@ def _fig_ee_path(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | N
         return None
     fig = _new_figure(3, "End-effector path (cf. paper Fig. 6)")
     ncols = int(bool(coord)) + int(bool(planes))
-    gs = fig.add_gridspec(6, ncols, width_ratios=[1.5, 1] if ncols == 2 else None)
+    # Six grid rows share the panels; the gaps between them are in units of one grid row.
+    gs = fig.add_gridspec(6, ncols, width_ratios=[1.5, 1] if ncols == 2 else None, hspace=2.2)
     for j, panel in enumerate(coord):
         k = 6 // len(coord)
         _plot_lines(fig.add_subplot(gs[j * k : (j + 1) * k, 0]), cols.t, panel)
