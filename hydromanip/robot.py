@@ -109,9 +109,20 @@ def expand_xacro(
     return expand(path, args, timeout)
 
 
+def _is_revolute(joint) -> bool:
+    """Revolute, continuous or unaligned revolute (Pinocchio's JointModelR* types)."""
+    return joint.shortname().startswith("JointModelR")
+
+
 def _tip_frame(model: pin.Model) -> str:
-    """The last body or operational frame on the deepest joint: the chain's tip."""
-    last = model.njoints - 1
+    """The chain's tip: the last body or operational frame on the deepest revolute joint.
+
+    Prismatic joints at the end of a chain (a gripper's fingers) do not count, so a panda's
+    tip is ``panda_hand_tcp``, not a finger; a purely prismatic robot uses its deepest joint.
+    """
+    joints = range(1, model.njoints)
+    revolute = [j for j in joints if _is_revolute(model.joints[j])] or list(joints)
+    last = max(revolute, key=lambda j: (len(model.supports[j]), j))
     kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
     tips = [f.name for f in model.frames if f.parentJoint == last and f.type in kinds]
     if not tips:

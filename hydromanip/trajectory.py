@@ -163,6 +163,9 @@ _DAMPING = 1e-3
 #: Null-space posture gain [1/s] of a redundant arm (pulls joints toward mid-range).
 _POSTURE_GAIN = 5.0
 
+#: Unrecorded laps at most, and the change of q over a lap [rad] that ends them.
+_WARMUP_LAPS, _PERIODIC_TOL = 30, 1e-10
+
 _gesv = lapack.get_lapack_funcs("gesv", (np.zeros((2, 2)),))
 
 
@@ -429,10 +432,15 @@ def track(
         return pin.integrate(model, q, (k1 + 2 * k2 + 2 * k3 + k4) * h / 6)
 
     if m < model.nv:
-        # A redundant arm's null-space posture settles over a first, unrecorded lap, so the
-        # recorded laps are periodic (and the net mechanical work over them vanishes).
-        for k in range(circle.samples_per_lap):
-            q = step(k, q)
+        # A redundant arm's null-space posture settles over unrecorded laps (until a lap
+        # changes q by less than _PERIODIC_TOL, at most _WARMUP_LAPS), so the recorded laps
+        # are periodic and the net mechanical work over them vanishes.
+        for _ in range(_WARMUP_LAPS):
+            start = q
+            for k in range(circle.samples_per_lap):
+                q = step(k, q)
+            if np.max(np.abs(q - start)) < _PERIODIC_TOL:
+                break
     Q = np.empty((N, model.nq))
     for k in range(N):
         Q[k] = q
