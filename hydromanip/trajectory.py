@@ -236,6 +236,7 @@ def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds
         bounds=bounds,
         xtol=1e-15,
         ftol=1e-15,
+        gtol=1e-15,
     )
     return float(np.linalg.norm(sol.fun)), sol.x
 
@@ -249,17 +250,16 @@ def _limits(arm: Arm):
     return finite, mid, bounds
 
 
-def initial_configuration(arm: Arm, x: np.ndarray, rows=(0, 1, 2), seed: int = 0) -> np.ndarray:
-    """A configuration inside the joint limits that puts the end effector at ``x`` [m].
-
-    Bounded least squares (scipy) from the middle of the joint ranges, then from seeded random
-    starts. Raises TrajectoryError with the remaining distance if ``x`` cannot be reached.
-    """
-    if arm.model.nq != arm.model.nv:
-        raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
+def _closest(arm: Arm, x, rows, limited: bool, seed: int = 0, start=None):
+    """(distance [m], q) of the closest approach to ``x``: from ``start`` if given, else from
+    mid-range and then seeded random starts, within the joint limits if ``limited``."""
     finite, mid, bounds = _limits(arm)
+    if not limited:
+        bounds = (np.full_like(mid, -np.inf), np.full_like(mid, np.inf))
     lo, hi = arm.lower, arm.upper
     pos = [r for r in rows if r < 3]
+    if start is not None:
+        return _reach_error(arm, x, start, pos, bounds)
     rng = np.random.default_rng(seed)
     best = (np.inf, mid)
     for attempt in range(12):
@@ -268,47 +268,72 @@ def initial_configuration(arm: Arm, x: np.ndarray, rows=(0, 1, 2), seed: int = 0
             if attempt == 0
             else rng.uniform(np.where(finite, lo, -np.pi), np.where(finite, hi, np.pi))
         )
-        dist, q = _reach_error(arm, x, start, pos, bounds)
-        best = min(best, (dist, q), key=lambda b: b[0])
-        if dist < 1e-10:
-            return q
+        best = min(best, _reach_error(arm, x, start, pos, bounds), key=lambda b: b[0])
+        if best[0] < 1e-10:
+            break
+    return best
+
+
+def initial_configuration(
+    arm: Arm, x: np.ndarray, rows=(0, 1, 2), seed: int = 0, limited: bool = True
+) -> np.ndarray:
+    """A configuration that puts the end effector at ``x`` [m], inside the joint limits if
+    ``limited``.
+
+    Bounded least squares (scipy) from the middle of the joint ranges, then from seeded random
+    starts. Raises TrajectoryError with the remaining distance if ``x`` cannot be reached.
+    """
+    if arm.model.nq != arm.model.nv:
+        raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
+    dist, q = _closest(arm, x, rows, limited, seed)
+    if dist < 1e-10:
+        return q
+    where = "reachable within the joint limits" if limited else "the arm can reach"
     raise TrajectoryError(
-        f"the path point {np.round(x, 4).tolist()} m is {best[0]:.4f} m outside the workspace "
-        "reachable within the joint limits; move --center or reduce --radius"
+        f"the path point {np.round(x, 4).tolist()} m is {dist:.4f} m outside the workspace "
+        f"{where}; move --center or reduce --radius"
     )
+
+
+def _farthest_miss(arm: Arm, x: np.ndarray, rows, limited: bool):
+    """(worst distance [m], its index, start configuration) over the points ``x``, following
+    the circle by warm starts and falling back to fresh starts where a warm start stalls."""
+    dist0, q = _closest(arm, x[0], rows, limited)
+    q_start, worst = q, (dist0, 0)
+    for k in range(1, len(x)):
+        dist, q_k = _closest(arm, x[k], rows, limited, start=q)
+        if dist > 1e-9:  # a warm start can stall at a joint limit: try harder before judging
+            dist, q_k = _closest(arm, x[k], rows, limited)
+        q = q_k
+        worst = max(worst, (dist, k))
+    return worst[0], worst[1], q_start
 
 
 def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) -> np.ndarray:
     """Check that ``points`` evenly spaced points of the circle are reachable; return the
     configuration at the start point.
 
+    A circle that the arm can reach only beyond its joint limits is followed all the same:
+    the run then flags the samples outside the limits as infeasible (and warns about them).
+
     Raises:
-        TrajectoryError: Saying how far the farthest point lies outside the workspace.
+        TrajectoryError: Saying how far the farthest point lies outside the arm's reach.
     """
-    pos = [r for r in rows if r < 3]
+    if arm.model.nq != arm.model.nv:
+        raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
     x = circle.reference(np.arange(points) * circle.period / points)[0]
-    q = initial_configuration(arm, x[0], rows)
-    q_start = q
-    _, _, bounds = _limits(arm)
-    worst = (0.0, 0)
-    for k in range(1, points):
-        dist, q_k = _reach_error(arm, x[k], q, pos, bounds)
-        if dist > 1e-9:  # a warm start can stall at a joint limit: try harder before judging
-            try:
-                q_k = initial_configuration(arm, x[k], rows)
-                dist = 0.0
-            except TrajectoryError as exc:
-                dist = float(str(exc).split(" m is ")[1].split(" m ")[0])
-        q = q_k
-        worst = max(worst, (dist, k))
-    if worst[0] > 1e-9:
-        k = worst[1]
+    dist, _, q_start = _farthest_miss(arm, x, rows, limited=True)
+    if dist <= 1e-9:
+        return q_start
+    free, k_free, q_free = _farthest_miss(arm, x, rows, limited=False)
+    if free > 1e-9:
         raise TrajectoryError(
-            f"the circle leaves the workspace: its point at t = {k * circle.period / points:.3f} s "
-            f"({np.round(x[k], 4).tolist()} m) is {worst[0]:.4f} m outside the region reachable "
-            "within the joint limits; move --center or reduce --radius"
+            f"the circle leaves the workspace: its point at t = "
+            f"{k_free * circle.period / points:.3f} s ({np.round(x[k_free], 4).tolist()} m) is "
+            f"{free:.4f} m outside the workspace (the arm's reach, joint limits aside); "
+            "move --center or reduce --radius"
         )
-    return q_start
+    return q_free
 
 
 def _rate_derivative(arm, fid, q, dq, J, rows, w, b, db, z, dz, solve) -> np.ndarray:

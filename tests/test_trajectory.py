@@ -243,10 +243,9 @@ def test_non_finite_laps_raise_config_error(laps):
 
 def test_unreachable_centre_raises_trajectory_error_with_distance(arm):
     c = Circle(center=(3.0, 0.0, 0.0), laps=1, rate=50)
-    # the first path point is (3.08, 0, 0); the farthest reach along +x within the limits is
-    # l1 + |l2 + l3 e^{i q3}| at q3 = 10 deg (q2 = -3.8 deg lies inside its limits)
-    reach = L1 + math.sqrt(L2**2 + L3**2 + 2 * L2 * L3 * math.cos(math.radians(10)))
-    distance = 3.08 - reach
+    # the first path point is (3.08, 0, 0); the arm's reach (joint limits aside: a circle
+    # reachable only beyond them is followed and flagged infeasible) is l1 + l2 + l3, stretched
+    distance = 3.08 - (L1 + L2 + L3)
     with pytest.raises(TrajectoryError, match="outside") as info:
         track(arm, c)
     found = re.search(r"is ([0-9.]+) m outside", str(info.value))
