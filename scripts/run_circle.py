@@ -2,11 +2,14 @@
 
 import sys
 
-from hydromanip.cli import run_circle_main
-
 
 def main() -> int:
     """Run the circle analysis with the command-line arguments."""
+    try:
+        from hydromanip.cli import run_circle_main  # imports Pinocchio: ~0.5 s
+    except KeyboardInterrupt:
+        print("run_circle.py: interrupted; earlier results are unchanged", file=sys.stderr)
+        return 130
     return run_circle_main(sys.argv[1:])
 
 
