@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from paper_arm import fk_eq21, jacobian_eq22
 
 from hydromanip.actuators import load_actuators
 from hydromanip.arm import build_arm
 from hydromanip.kinematics import ee_position_jacobian, evaluate
 from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
 
-L1, L2, L3 = 0.133, 0.549, 0.342  # link lengths [m], paper Table 3
 #: (a1, a2, phi) per cylinder [m, m, rad], paper eq. 23.
 CYLINDERS = [
     (0.2535, 0.1034, np.radians(81.0)),
@@ -41,32 +41,6 @@ def qs(arm):
 @pytest.fixture(scope="module")
 def kin(arm, qs):
     return evaluate(arm, qs)
-
-
-def fk_eq21(q: np.ndarray) -> np.ndarray:
-    """End-effector position of eq. 21, q of shape (N, 3)."""
-    q1, q2, q3 = q.T
-    R = L1 + L2 * np.cos(q2) + L3 * np.cos(q2 + q3)
-    return np.stack([np.cos(q1) * R, np.sin(q1) * R, -L2 * np.sin(q2) - L3 * np.sin(q2 + q3)], 1)
-
-
-def jacobian_eq22(q: np.ndarray) -> np.ndarray:
-    """Position Jacobian of eq. 22, shape (N, 3, 3)."""
-    q1, q2, q3 = q.T
-    s1, c1 = np.sin(q1), np.cos(q1)
-    s2, c2 = np.sin(q2), np.cos(q2)
-    s23, c23 = np.sin(q2 + q3), np.cos(q2 + q3)
-    R = L1 + L2 * c2 + L3 * c23
-    H = L2 * s2 + L3 * s23
-    zero = np.zeros_like(q1)
-    return np.stack(
-        [
-            np.stack([-s1 * R, -c1 * H, -c1 * L3 * s23], -1),
-            np.stack([c1 * R, -s1 * H, -s1 * L3 * s23], -1),
-            np.stack([zero, -L2 * c2 - L3 * c23, -L3 * c23], -1),
-        ],
-        1,
-    )
 
 
 def cylinder_eq23(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
