@@ -11,13 +11,14 @@ re-run at the user's full settings through the same function and
 Stages: a grid over (x, z) at y = 0; scipy's differential evolution over all free parameters
 (feasibility as a constraint: a feasible candidate beats an infeasible one, two infeasible ones
 are compared by their total violation); a local refinement of the best feasible candidate by
-COBYLA with the normalised margins as constraints (the optimum sits on a feasibility boundary).
+COBYQA with the normalised margins as constraints (the optimum sits on a feasibility boundary);
+COBYQA refinements of each family of measures in its good direction.
 
 Beside the energy optimum, for each measure of MVE, MFE and MPE (mean over the lap) it finds the
 feasible candidate that optimises the measure in the direction the data say lowers energy (the
-sign of the measure's Spearman correlation with energy across the candidates) and reports the
-energy there against the optimum; also the paper's own directions (text: MPE isotropy up means
-power down; Table 2: the opposite sign).
+sign of the measure's Spearman correlation with energy across the feasible candidates) and
+reports the energy there against the optimum; also the paper's own directions (text: MPE
+isotropy up means power down; Table 2: the opposite sign for isotropy). See docs/optimize.md.
 
 Pure computation: no matplotlib (figures are in :mod:`hydromanip.optimize_plots`).
 """
@@ -396,11 +397,12 @@ class Evaluator:
     def evaluate(self, P: np.ndarray, stage: str) -> list[Candidate]:
         """Candidates for the rows of ``P`` (cached: a placement is evaluated once)."""
         P = np.atleast_2d(np.asarray(P, float))
-        todo, keys = [], []
+        todo, keys, pending = [], [], set()
         for p in P:
             key = self._key(p)
             keys.append(key)
-            if key not in self._cache and key not in {self._key(t) for t in todo}:
+            if key not in self._cache and key not in pending:
+                pending.add(key)
                 todo.append(p)
         start = len(self.candidates)
         jobs = [(p, stage, start + i) for i, p in enumerate(todo)]

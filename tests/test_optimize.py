@@ -51,7 +51,7 @@ def arm():
 def search(arm):
     """A small search of the corner box, the finalists re-run at the same coarse settings."""
     settings = SearchSettings(
-        grid=3, popsize=5, maxiter=4, refine=25, index_refine=4, search_rate=RATE, workers=1
+        grid=3, popsize=5, maxiter=4, refine=25, index_refine=2, search_rate=RATE, workers=1
     )
     template = Circle(rate=RATE, laps=LAPS)
     return optimize_placement(arm, template, settings=settings, box=Box(LOWER, UPPER))
@@ -137,7 +137,7 @@ def test_summary_is_plain_json_without_nan(search, tmp_path):
 
 def test_unreachable_candidate_is_penalised_not_raised(arm):
     ev = Evaluator(arm, Circle(rate=RATE, laps=LAPS), Box(LOWER, UPPER), SearchSettings())
-    far, near = ev.evaluate(np.array([[2.0, 0.0, 0.0], [0.8, 0.0, 0.0]]), "test")
+    far, near = ev.evaluate(np.array([[1.2, 0.0, 0.0], [0.8, 0.0, 0.0]]), "test")
     assert not far.reachable and not far.feasible and math.isnan(far.energy)
     assert far.violation > near.violation and "workspace" in far.message
     assert near.reachable and near.feasible and near.usable

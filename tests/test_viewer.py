@@ -9,6 +9,7 @@ import contextlib
 import json
 import os
 import re
+import select
 import signal
 import socket
 import subprocess
@@ -808,7 +809,14 @@ def test_in_a_terminal_the_server_stays_up_until_ctrl_c(run_dir):
         time.sleep(0.5)
         assert proc.poll() is None  # still serving
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=10) == 0
+        # Shutdown ends the server (terminate, then kill after 3 s): 30 s leaves room for a
+        # loaded CI machine; the loop keeps draining the pty so the program never blocks on it.
+        deadline = time.monotonic() + 30
+        while proc.poll() is None and time.monotonic() < deadline:
+            if select.select([leader], [], [], 0.2)[0]:
+                with contextlib.suppress(OSError):
+                    text += os.read(leader, 4096)
+        assert proc.wait(timeout=1) == 0
         with contextlib.suppress(OSError):
             text += os.read(leader, 4096)
         assert b"viewer stopped" in text
