@@ -295,15 +295,20 @@ def initial_configuration(
     )
 
 
-def _farthest_miss(arm: Arm, x: np.ndarray, rows, limited: bool):
+def _farthest_miss(arm: Arm, x: np.ndarray, rows, limited: bool, stop=None):
     """(worst distance [m], its index, start configuration) over the points ``x``, following
-    the circle by warm starts and falling back to fresh starts where a warm start stalls."""
+    the circle by warm starts and falling back to fresh starts where a warm start stalls.
+    ``stop(k)`` is called at each point that misses and may raise to end the search early."""
     dist0, q = _closest(arm, x[0], rows, limited)
     q_start, worst = q, (dist0, 0)
+    if dist0 > 1e-9 and stop is not None:
+        stop(0)
     for k in range(1, len(x)):
         dist, q_k = _closest(arm, x[k], rows, limited, start=q)
         if dist > 1e-9:  # a warm start can stall at a joint limit: try harder before judging
             dist, q_k = _closest(arm, x[k], rows, limited)
+            if dist > 1e-9 and stop is not None:
+                stop(k)
         q = q_k
         worst = max(worst, (dist, k))
     return worst[0], worst[1], q_start
@@ -317,23 +322,27 @@ def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) 
     the run then flags the samples outside the limits as infeasible (and warns about them).
 
     Raises:
-        TrajectoryError: Saying how far the farthest point lies outside the arm's reach.
+        TrajectoryError: Saying how far a point lies outside the arm's reach (the first one
+            found: the search stops there).
     """
     if arm.model.nq != arm.model.nv:
         raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
     x = circle.reference(np.arange(points) * circle.period / points)[0]
-    dist, _, q_start = _farthest_miss(arm, x, rows, limited=True)
+
+    def beyond_reach(k: int) -> None:
+        dist, _ = _closest(arm, x[k], rows, limited=False)
+        if dist > 1e-9:
+            raise TrajectoryError(
+                f"the circle leaves the workspace: its point at t = "
+                f"{k * circle.period / points:.3f} s ({np.round(x[k], 4).tolist()} m) is "
+                f"{dist:.4f} m outside the workspace (the arm's reach, joint limits aside); "
+                "move --center or reduce --radius"
+            )
+
+    dist, _, q_start = _farthest_miss(arm, x, rows, limited=True, stop=beyond_reach)
     if dist <= 1e-9:
         return q_start
-    free, k_free, q_free = _farthest_miss(arm, x, rows, limited=False)
-    if free > 1e-9:
-        raise TrajectoryError(
-            f"the circle leaves the workspace: its point at t = "
-            f"{k_free * circle.period / points:.3f} s ({np.round(x[k_free], 4).tolist()} m) is "
-            f"{free:.4f} m outside the workspace (the arm's reach, joint limits aside); "
-            "move --center or reduce --radius"
-        )
-    return q_free
+    return _farthest_miss(arm, x, rows, limited=False)[2]
 
 
 def _rate_derivative(arm, fid, q, dq, J, rows, w, b, db, z, dz, solve) -> np.ndarray:
