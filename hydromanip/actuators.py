@@ -22,6 +22,10 @@ A file holds one ``[circuit]`` table and one ``[[actuators]]`` entry per driven 
     joint = "wrist"
     kind = "rotary"
     displacement = 2.0e-5     # [m^3/rad]
+
+    [task]                    # optional: the arm's default circle
+    center = [0.8, 0.0, 0.0]  # [m]
+    radius = 0.08             # [m]
 """
 
 from __future__ import annotations
@@ -128,6 +132,10 @@ class ActuatorConfig:
     circuit: Circuit = field(default_factory=Circuit)
     actuators: tuple[Actuator, ...] = ()
     source: str = "<defaults>"
+    #: The arm's default circle from the optional ``[task]`` table: centre [m] and radius [m]
+    #: (None: not given; the command line places the circle in the workspace).
+    task_center: tuple[float, float, float] | None = None
+    task_radius: float | None = None
 
 
 def _number(table: dict, key: str, where: str, *, positive: bool = True) -> float:
@@ -244,6 +252,22 @@ def _actuator(table: object, where: str, circuit: Circuit) -> Actuator:
     return cyl
 
 
+def _task(table: object, where: str) -> tuple[tuple[float, float, float] | None, float | None]:
+    """The optional ``[task]`` table: ``center = [x, y, z]`` [m] and ``radius`` [m]."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table with center and radius")
+    _check_keys(table, ("center", "radius"), where)
+    center = None
+    if "center" in table:
+        xyz = table["center"]
+        if not isinstance(xyz, list) or len(xyz) != 3:
+            raise ConfigError(f"{where}: center must be a list of 3 numbers [m], got {xyz!r}")
+        values = dict(enumerate(xyz))
+        center = tuple(_number(values, i, f"{where}.center", positive=False) for i in range(3))
+    radius = _number(table, "radius", where) if "radius" in table else None
+    return center, radius
+
+
 def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
     """Parse the text of an actuators TOML file.
 
@@ -260,8 +284,9 @@ def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
         raise TOMLSyntaxError(
             f"{source}: TOML syntax error: {exc}; fix the file there", source, line, column
         ) from None
-    _check_keys(data, ("circuit", "actuators"), source)
+    _check_keys(data, ("circuit", "actuators", "task"), source)
     circuit = _circuit(data.get("circuit", {}), f"{source} [circuit]")
+    center, radius = _task(data.get("task", {}), f"{source} [task]")
     entries = data.get("actuators", [])
     if not isinstance(entries, list):
         raise ConfigError(f"{source}: 'actuators' must be an array of tables ([[actuators]])")
@@ -273,7 +298,13 @@ def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
     for name in joints:
         if joints.count(name) > 1:
             raise ConfigError(f"{source}: joint {name!r} has more than one actuator; keep one")
-    return ActuatorConfig(circuit=circuit, actuators=actuators, source=source)
+    return ActuatorConfig(
+        circuit=circuit,
+        actuators=actuators,
+        source=source,
+        task_center=center,
+        task_radius=radius,
+    )
 
 
 def load_actuators(path: str | Path) -> ActuatorConfig:

@@ -30,6 +30,19 @@ def _xacro_args(pairs: list[str]) -> dict[str, str]:
     return out
 
 
+def _load_arm(args: argparse.Namespace):
+    """(arm, actuators config) from --robot, --xacro-arg, --ee, --actuators and --payload; the
+    actuators file defaults to NAME.toml beside the robot file (robot.default_actuators)."""
+    from .actuators import ActuatorConfig, load_actuators
+    from .arm import build_arm
+    from .robot import default_actuators, load_robot
+
+    robot = load_robot(args.robot, getattr(args, "ee", None), _xacro_args(args.xacro_arg))
+    path = args.actuators or default_actuators(args.robot)
+    config = load_actuators(path) if path else ActuatorConfig()
+    return build_arm(robot, config, payload=getattr(args, "payload", 0.0)), config
+
+
 def _add_robot_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--robot",
@@ -52,7 +65,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         "--actuators",
         metavar="TOML",
         help="actuators and circuit file (default: robot/hydraulic_arm_3dof.toml for the "
-        "paper's arm; none for other robots, which get nominal rotary actuators)",
+        "paper's arm: NAME.toml beside a robot file NAME.urdf[.xacro] if it exists; "
+        "otherwise none, and every joint gets a nominal rotary actuator)",
     )
     p.add_argument("--ee", metavar="FRAME", help="end-effector frame (default: the chain's tip)")
     p.add_argument(
@@ -60,14 +74,14 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         nargs=3,
         type=float,
         metavar=("X", "Y", "Z"),
-        help="circle centre [m] (default: 0.80 0 0 for the paper's arm; for other robots a "
-        "reachable, feasible centre found in the workspace)",
+        help="circle centre [m] (default: the actuators file's [task] center, 0.80 0 0 for the "
+        "paper's arm; without one, a reachable centre found in the arm's workspace)",
     )
     p.add_argument(
         "--radius",
         type=float,
-        help="circle radius [m] (default: 0.08 for the paper's arm; otherwise 8%% of the arm's "
-        "reach)",
+        help="circle radius [m] (default: the actuators file's [task] radius, 0.08 for the "
+        "paper's arm; without one, 8%% of the arm's reach)",
     )
     p.add_argument(
         "--normal",
@@ -200,38 +214,39 @@ def _show(args: argparse.Namespace, out: Path, scene) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Analyse the circle and write the results; see DESIGN.md "Interfaces"."""
+    from dataclasses import replace
+
     from ._checks import check_result
-    from .actuators import ActuatorConfig, load_actuators
-    from .arm import build_arm
     from .output import check_writable, result_set, write_json, write_timeseries
     from .pipeline import analyse_circle
-    from .placement import place_circle
+    from .placement import default_radius, place_circle
     from .plots import write_figures
-    from .robot import DEFAULT_ACTUATORS, load_robot
     from .summary import format_summary, summarise
     from .trajectory import Circle, Task
 
     check_writable(args.out)  # fail before the long computation, creating nothing
-    robot = load_robot(args.robot, args.ee, _xacro_args(args.xacro_arg))
-    actuators = args.actuators or (DEFAULT_ACTUATORS if args.robot is None else None)
-    config = load_actuators(actuators) if actuators else ActuatorConfig()
-    arm = build_arm(robot, config, payload=args.payload)
+    arm, config = _load_arm(args)
+    robot = arm.robot
     task = Task(args.task_axes, args.length_scale)
+    center = tuple(args.center) if args.center else config.task_center
+    radius = args.radius if args.radius is not None else config.task_radius
     circle = Circle(
-        center=tuple(args.center) if args.center else Circle.center,
-        radius=args.radius if args.radius is not None else Circle.radius,
+        center=center or Circle.center,
+        radius=radius if radius is not None else Circle.radius,
         normal=tuple(args.normal),
         period=args.period,
         laps=args.laps,
         rate=args.rate,
     )
     placement = None
-    if args.center is None and args.robot is not None:
-        placement = place_circle(arm, circle, task, radius=args.radius)
+    if center is None:
+        placement = place_circle(arm, circle, task, radius=radius)
         circle = placement.circle
         if not args.quiet:
             c = ", ".join(f"{v:.3f}" for v in circle.center)
             print(f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
+    elif radius is None:
+        circle = replace(circle, radius=default_radius(arm, task))
     result = analyse_circle(arm, circle, args.power_pressure, task)
     check_result(result, strict=args.strict)
     run_config = {
@@ -364,8 +379,8 @@ def _add_optimize_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--radius",
         type=float,
-        help="circle radius [m], kept fixed (default: 0.08 for the paper's arm; otherwise 8%% "
-        "of the arm's reach)",
+        help="circle radius [m], kept fixed (default: the actuators file's [task] radius, 0.08 "
+        "for the paper's arm; without one, 8%% of the arm's reach)",
     )
     p.add_argument(
         "--normal",
@@ -484,20 +499,17 @@ def optimize(args: argparse.Namespace) -> int:
     import os
     from dataclasses import replace
 
-    from .actuators import ActuatorConfig, load_actuators
-    from .arm import build_arm
     from .optimize import (
         QUICK,
         Box,
         SearchSettings,
-        default_radius,
         format_report,
         optimize_placement,
         write_outputs,
     )
     from .optimize_plots import write_optimize_figures
     from .output import check_writable, result_set
-    from .robot import DEFAULT_ACTUATORS, load_robot
+    from .placement import default_radius
     from .trajectory import Circle, Task
 
     # Bad numbers fail here, before the robot is loaded.
@@ -526,14 +538,11 @@ def optimize(args: argparse.Namespace) -> int:
         template(args.radius)
     task = Task(args.task_axes, args.length_scale)
     check_writable(args.out)
-    robot = load_robot(args.robot, args.ee, _xacro_args(args.xacro_arg))
-    actuators = args.actuators or (DEFAULT_ACTUATORS if args.robot is None else None)
-    config = load_actuators(actuators) if actuators else ActuatorConfig()
-    arm = build_arm(robot, config, payload=args.payload)
-    if args.radius is not None:
-        radius = args.radius
-    else:
-        radius = Circle.radius if args.robot is None else default_radius(arm, task)
+    arm, config = _load_arm(args)
+    robot = arm.robot
+    radius = args.radius if args.radius is not None else config.task_radius
+    if radius is None:
+        radius = default_radius(arm, task)
     # The run_circle.py options that reproduce the arm of a finalist (the circle's are added).
     cli_args = ["--robot", args.robot] if args.robot else []
     for pair in args.xacro_arg:

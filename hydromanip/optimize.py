@@ -37,6 +37,7 @@ import numpy as np
 
 from .arm import Arm
 from .errors import ConfigError, HydromanipError
+from .output import json_safe
 from .trajectory import Circle, Task
 
 #: Ellipsoid prefixes and measures whose lap means are recorded per candidate.
@@ -184,18 +185,6 @@ def workspace_box(
     # Round outwards to the millimetre so the box is readable and reproducible.
     lower, upper = np.floor(lower * 1e3) / 1e3, np.ceil(upper * 1e3) / 1e3
     return Box(tuple(lower.tolist()), tuple(upper.tolist()), source="workspace")
-
-
-def default_radius(arm: Arm, task: Task | None = None, samples: int = 4096, seed: int = 0) -> float:
-    """The circle radius used when none is given: :data:`hydromanip.placement.RADIUS_OF_REACH`
-    times the arm's reach (as ``run_circle.py`` does for robots other than the paper's)."""
-    from .kinematics import evaluate
-    from .placement import RADIUS_OF_REACH
-
-    q = _configurations(arm, samples, seed)
-    x = evaluate(arm, q, (task or Task()).rows).x
-    base = arm.model.jointPlacements[1].translation
-    return float(RADIUS_OF_REACH * np.linalg.norm(x - base, axis=1).max())
 
 
 def box_faces(box: Box, center: Sequence[float], rtol: float = 1e-3) -> list[str]:
@@ -520,7 +509,7 @@ class OptimizeResult:
 
     def as_dict(self) -> dict:
         """The ``summary.json`` content (plain floats; non-finite numbers as null)."""
-        return _json_safe(_summary(self))
+        return json_safe(_summary(self))
 
 
 def _full(arm, circle: Circle, task, power_pressure: str, config: dict) -> tuple[dict, object]:
@@ -1041,18 +1030,6 @@ def _summary(r: OptimizeResult) -> dict:
         "paper": r.paper,
         "finalists": [_final_dict(f, cli_args) for f in r.finals.values()],
     }
-
-
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 CSV_COLUMNS = (

@@ -50,6 +50,20 @@ def _samples(arm: Arm, n: int, rng: np.random.Generator) -> np.ndarray:
     return rng.uniform(lo, hi, size=(n, len(lo)))
 
 
+def _reach(arm: Arm, task: Task, samples: int, seed: int):
+    """(reach [m], sampled end-effector positions, task Jacobians): the largest distance of the
+    end effector from the first joint over seeded random configurations."""
+    q = _samples(arm, samples, np.random.default_rng(seed))
+    kin = evaluate(arm, q, task.rows)
+    base = arm.model.jointPlacements[1].translation  # the first joint's origin
+    return float(np.linalg.norm(kin.x - base, axis=1).max()), kin
+
+
+def default_radius(arm: Arm, task: Task | None = None, samples: int = 512, seed: int = 0) -> float:
+    """The radius used when none is given: ``RADIUS_OF_REACH`` times the arm's reach [m]."""
+    return RADIUS_OF_REACH * _reach(arm, task or Task(), samples, seed)[0]
+
+
 def place_circle(
     arm: Arm,
     template: Circle,
@@ -83,11 +97,7 @@ def place_circle(
     from .trajectory import check_reachable
 
     task = task or Task()
-    rng = np.random.default_rng(seed)
-    q = _samples(arm, samples, rng)
-    kin = evaluate(arm, q, task.rows)
-    base = arm.model.jointPlacements[1].translation  # the first joint's origin
-    reach = float(np.linalg.norm(kin.x - base, axis=1).max())
+    reach, kin = _reach(arm, task, samples, seed)
     radius = radius if radius is not None else RADIUS_OF_REACH * reach
     iso = ellipsoid_measures(kin.J * task.weights[:, None]).isotropy
     order = np.argsort(-iso)

@@ -25,8 +25,21 @@ from .validate import validate_urdf
 
 #: The paper's arm, shipped beside the package in the repository.
 DEFAULT_ROBOT = Path(__file__).resolve().parent.parent / "robot" / "hydraulic_arm_3dof.urdf.xacro"
-#: Its actuators and circuit.
+#: Its actuators, circuit and default circle.
 DEFAULT_ACTUATORS = DEFAULT_ROBOT.with_name("hydraulic_arm_3dof.toml")
+
+
+def default_actuators(spec: str | Path | None) -> Path | None:
+    """The actuators file used when none is given: ``NAME.toml`` beside a robot file
+    ``NAME.urdf``, ``NAME.urdf.xacro`` or ``NAME.xacro`` if it exists (so the paper's arm finds
+    ``robot/hydraulic_arm_3dof.toml``); None for an example-robot-data name."""
+    path = Path(spec) if spec is not None else DEFAULT_ROBOT
+    name = path.name
+    for suffix in (".urdf.xacro", ".xacro", ".urdf", ".xml"):
+        if name.endswith(suffix):
+            candidate = path.with_name(name[: -len(suffix)] + ".toml")
+            return candidate if candidate.is_file() else None
+    return None
 
 
 def frame_names(model: pin.Model) -> tuple[str, ...]:

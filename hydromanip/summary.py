@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .analysis import analyse
+from .output import json_safe
 from .pipeline import ELLIPSOIDS, Result
 
 _MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
@@ -36,18 +37,6 @@ def stroke_joint_ranges_deg(result: Result) -> list[dict]:
     return out
 
 
-def _json_safe(obj):
-    """``obj`` with every non-finite float replaced by None (JSON null): an unlimited joint's
-    margins and limits are infinite."""
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
-
-
 def summarise(result: Result, config: dict) -> dict:
     """A JSON-serialisable summary of ``result`` (see DESIGN.md "Interfaces").
 
@@ -62,7 +51,7 @@ def summarise(result: Result, config: dict) -> dict:
     }
     analysis = analyse(measures, cols["P_pump"], result.circle.rate)
     singular = {p: int(result.measures[p].singular.sum()) for p in ELLIPSOIDS}
-    return _json_safe(
+    return json_safe(
         {
             "config": config,
             "samples": len(result.traj.t),

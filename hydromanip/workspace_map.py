@@ -541,18 +541,13 @@ def map_command(args) -> int:
     """``hydromanip map``: compute, write ``map.npz`` and ``map_*.png`` into ``args.out``."""
     import time
 
-    from .actuators import ActuatorConfig, load_actuators
-    from .arm import build_arm
-    from .cli import _xacro_args
+    from .cli import _load_arm
     from .output import check_writable, write_json
-    from .robot import DEFAULT_ACTUATORS, load_robot
 
     check_writable(args.out)
     if not (0 <= args.near_singular <= 1):
         raise ConfigError(f"--near-singular must be in [0, 1], got {args.near_singular}")
-    robot = load_robot(args.robot, args.ee, _xacro_args(args.xacro_arg))
-    actuators = args.actuators or (DEFAULT_ACTUATORS if args.robot is None else None)
-    arm = build_arm(robot, load_actuators(actuators) if actuators else ActuatorConfig())
+    arm, _ = _load_arm(args)
     t0 = time.perf_counter()
     wmap = workspace_map(
         arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet

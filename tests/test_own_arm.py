@@ -113,3 +113,15 @@ def test_documented_example_runs_end_to_end(tmp_path, monkeypatch):
     header = (tmp_path / "timeseries.csv").read_text().split("\n", 1)[0].split(",")
     assert {"L1", "L2", "F1", "F2", "pA2", "mpe_isotropy"} <= set(header)
     assert "q3" not in header
+
+
+def test_actuators_file_beside_the_robot_file_is_the_default():
+    from hydromanip.actuators import load_actuators as load
+    from hydromanip.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, default_actuators
+
+    assert default_actuators(URDF) == TOML
+    assert default_actuators(None) == default_actuators(DEFAULT_ROBOT) == DEFAULT_ACTUATORS
+    assert default_actuators("ur5") is None
+    paper = load(DEFAULT_ACTUATORS)  # DESIGN.md "Trajectory": the default circle
+    assert paper.task_center == (0.8, 0.0, 0.0) and paper.task_radius == 0.08
+    assert load(TOML).task_center is None
