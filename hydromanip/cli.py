@@ -64,9 +64,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--actuators",
         metavar="TOML",
-        help="actuators and circuit file (default: robot/hydraulic_arm_3dof.toml for the "
-        "paper's arm: NAME.toml beside a robot file NAME.urdf[.xacro] if it exists; "
-        "otherwise none, and every joint gets a nominal rotary actuator)",
+        help="actuators, circuit and default circle file (default: NAME.toml beside a robot "
+        "file NAME.urdf or NAME.urdf.xacro, e.g. robot/hydraulic_arm_3dof.toml for the paper's "
+        "arm; with none, every joint gets a nominal rotary actuator)",
     )
     p.add_argument("--ee", metavar="FRAME", help="end-effector frame (default: the chain's tip)")
     p.add_argument(
@@ -213,7 +213,9 @@ def _show(args: argparse.Namespace, out: Path, scene) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Analyse the circle and write the results; see DESIGN.md "Interfaces"."""
+    """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
+    MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
+    ellipsoids.html); see README.md."""
     from dataclasses import replace
 
     from ._checks import check_result
