@@ -9,6 +9,7 @@ import pytest
 
 from hydromanip.cli import main
 from hydromanip.output import read_timeseries
+from hydromanip.scene import SceneData
 
 # (robot, extra options): a 6-DOF arm with a redundant position task, a 7-DOF arm with a
 # gripper (finger joints off the end effector's chain are locked), a 6D task with a length
@@ -42,3 +43,8 @@ def test_example_robot_runs_end_to_end(tmp_path, robot, extra):
     # A closed path with a periodic joint motion: net mechanical work ~ 0 against |work|.
     assert abs(e["mechanical"]) < 1e-4 * e["mechanical_absolute"]
     assert (tmp_path / "figures" / "measures.png").is_file()
+    # The viewer's scene is written too (the standalone page needs no server).
+    page = (tmp_path / "ellipsoids.html").read_text()
+    assert "hydromanip_ready" in page
+    scene = SceneData.load(tmp_path)
+    assert scene.q.shape[0] == len(cols["t"]) and np.isfinite(scene.J).all()
