@@ -59,7 +59,8 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_options(p: argparse.ArgumentParser) -> None:
+def _add_arm_options(p: argparse.ArgumentParser) -> None:
+    """The robot, its actuators file and end effector (run, map, optimize)."""
     _add_robot_options(p)
     p.add_argument(
         "--actuators",
@@ -69,14 +70,19 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         "arm; with none, every joint gets a nominal rotary actuator)",
     )
     p.add_argument("--ee", metavar="FRAME", help="end-effector frame (default: the chain's tip)")
-    p.add_argument(
-        "--center",
-        nargs=3,
-        type=float,
-        metavar=("X", "Y", "Z"),
-        help="circle centre [m] (default: the actuators file's [task] center, 0.80 0 0 for the "
-        "paper's arm; without one, a reachable centre found in the arm's workspace)",
-    )
+
+
+def _add_circle_options(p: argparse.ArgumentParser, center: bool = True) -> None:
+    """The circle: centre (unless it is searched), radius, plane, period, laps and rate."""
+    if center:
+        p.add_argument(
+            "--center",
+            nargs=3,
+            type=float,
+            metavar=("X", "Y", "Z"),
+            help="circle centre [m] (default: the actuators file's [task] center, 0.80 0 0 for the "
+            "paper's arm; without one, a reachable centre found in the arm's workspace)",
+        )
     p.add_argument(
         "--radius",
         type=float,
@@ -99,6 +105,10 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         default=500.0,
         help="sampling rate [Hz] (default 500, the paper's 2 ms)",
     )
+
+
+def _add_task_options(p: argparse.ArgumentParser) -> None:
+    """Task space, payload and the P_p variant of the power maps (run, optimize)."""
     p.add_argument(
         "--task-axes",
         default="xyz",
@@ -123,6 +133,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="P_p of the power maps K_L and K: the supply pressure p_s [Pa] "
         "(default; then K_L dq is the pump power) or the inlet chamber pressure",
     )
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    _add_arm_options(p)
+    _add_circle_options(p)
+    _add_task_options(p)
     p.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})"
     )
@@ -339,9 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_map_options(p: argparse.ArgumentParser) -> None:
-    _add_robot_options(p)
-    p.add_argument("--actuators", metavar="TOML", help="actuators and circuit file (as run)")
-    p.add_argument("--ee", metavar="FRAME", help="end-effector frame (default: the chain's tip)")
+    _add_arm_options(p)
     p.add_argument(
         "--grid",
         choices=("joint", "xz"),
@@ -375,46 +389,9 @@ DEFAULT_OPTIMIZE_OUT = Path("results/optimize")
 def _add_optimize_options(p: argparse.ArgumentParser) -> None:
     """Options of ``optimize`` (docs/optimize.md): the arm and the task as for ``run`` (but no
     centre: it is searched), then the search box and effort."""
-    _add_robot_options(p)
-    p.add_argument("--actuators", metavar="TOML", help="actuators and circuit file (as run)")
-    p.add_argument("--ee", metavar="FRAME", help="end-effector frame (default: the chain's tip)")
-    p.add_argument(
-        "--radius",
-        type=float,
-        help="circle radius [m], kept fixed (default: the actuators file's [task] radius, 0.08 "
-        "for the paper's arm; without one, 8%% of the arm's reach)",
-    )
-    p.add_argument(
-        "--normal",
-        nargs=3,
-        type=float,
-        metavar=("NX", "NY", "NZ"),
-        default=(0.0, 0.0, 1.0),
-        help="normal of the circle's plane before any --tilt (default 0 0 1: horizontal)",
-    )
-    p.add_argument("--period", type=float, default=4.0, help="time per lap [s] (default 4)")
-    p.add_argument(
-        "--laps", type=int, default=2, help="laps of the final runs of the finalists (default 2)"
-    )
-    p.add_argument(
-        "--rate",
-        type=float,
-        default=500.0,
-        help="sampling rate of the final runs [Hz] (default 500, as run)",
-    )
-    p.add_argument("--task-axes", default="xyz", metavar="AXES", help="task-space axes (as run)")
-    p.add_argument(
-        "--length-scale", type=float, default=1.0, help="scale of angular task rows [m] (as run)"
-    )
-    p.add_argument(
-        "--payload", type=float, default=0.0, help="point mass at the end effector [kg] (default 0)"
-    )
-    p.add_argument(
-        "--power-pressure",
-        choices=("supply", "chamber"),
-        default="supply",
-        help="P_p of the power maps K_L and K (as run; default supply)",
-    )
+    _add_arm_options(p)
+    _add_circle_options(p, center=False)
+    _add_task_options(p)
     p.add_argument(
         "--box",
         nargs=6,

@@ -14,9 +14,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .errors import OutputError
 from .optimize import MEASURES, PREFIXES, OptimizeResult
-from .output import atomic_path
+from .output import atomic_path, make_dir
 
 __all__ = ["OPTIMIZE_FIGURES", "energy_map", "energy_vs_measures", "write_optimize_figures"]
 
@@ -185,13 +184,7 @@ def _fmt(v) -> str:
 
 def write_optimize_figures(result: OptimizeResult, out_dir: str | Path) -> list[Path]:
     """Write :data:`OPTIMIZE_FIGURES` into ``out_dir`` (atomically); return the paths."""
-    out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(
-            f"cannot create {out_dir}: {exc.strerror}; choose a writable --out directory"
-        ) from exc
+    out_dir = make_dir(out_dir)
     written = []
     for name, builder in zip(OPTIMIZE_FIGURES, (energy_map, energy_vs_measures), strict=True):
         fig = builder(result)

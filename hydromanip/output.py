@@ -304,3 +304,15 @@ def json_safe(obj):
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def make_dir(path: str | os.PathLike) -> Path:
+    """Create the directory ``path`` (and its parents) or raise a one-line OutputError."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot create {path}: {exc.strerror}; choose a writable --out directory"
+        ) from exc
+    return path

@@ -31,7 +31,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .errors import InputError, OutputError, closest
-from .output import atomic_path
+from .output import atomic_path, make_dir
 
 __all__ = ["FIGURE_NAMES", "build_figure", "normalise_by_max", "write_figures"]
 
@@ -483,13 +483,7 @@ def write_figures(
         InputError: A column is not 1-D or has another length than ``t``.
         OutputError: ``out_dir`` or a file in it cannot be written.
     """
-    out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(
-            f"cannot create {out_dir}: {exc.strerror}; choose a writable --out directory"
-        ) from exc
+    out_dir = make_dir(out_dir)
     cols = _Columns(ts)
     written = []
     for name, builder in _BUILDERS.items():

@@ -727,8 +727,8 @@ CHILD = textwrap.dedent(
     from hydromanip.viewer import MeshcatServer
     server = MeshcatServer({port})
     print(server.proc.pid, flush=True)
-    if sys.argv[1] == "sleep":
-        time.sleep(60)
+    # "exit" still lives 1 s, so the test sees the server up before the program ends.
+    time.sleep(60 if sys.argv[1] == "sleep" else 1.0)
     """
 )
 
