@@ -52,16 +52,6 @@ class KinematicsBatch:
     rod: np.ndarray
 
 
-def ee_position_jacobian(arm: Arm, q: np.ndarray, rows=(0, 1, 2)) -> tuple[np.ndarray, np.ndarray]:
-    """End-effector position [m] (3,) and task Jacobian (m, nv) at one configuration ``q``."""
-    model, data = arm.model, arm.data
-    fid = arm.robot.ee_id
-    J = pin.computeFrameJacobian(model, data, q, fid, _LWA)
-    frame = model.frames[fid]
-    x = data.oMi[frame.parentJoint].act(frame.placement.translation)
-    return x, J[list(rows)]
-
-
 #: Samples per chunk of the batch evaluator: the working set stays in cache.
 CHUNK = 16384
 #: Evaluation methods of :func:`evaluate`.

@@ -9,8 +9,9 @@ from paper_arm import fk_eq21, jacobian_eq22
 
 from hydromanip.actuators import load_actuators
 from hydromanip.arm import build_arm
-from hydromanip.kinematics import ee_position_jacobian, evaluate
+from hydromanip.kinematics import evaluate
 from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.trajectory import _EndEffector
 
 #: (a1, a2, phi) per cylinder [m, m, rad], paper eq. 23.
 CYLINDERS = [
@@ -80,13 +81,15 @@ def test_pinocchio_ee_jacobian_equals_eq22(kin, qs):
     np.testing.assert_allclose(kin.J, jacobian_eq22(qs), rtol=0, atol=EXACT)
 
 
-def test_ee_position_jacobian_equals_eq21_and_eq22(arm, qs):
+def test_tracking_end_effector_equals_eq21_and_eq22(arm, qs):
+    """The per-configuration evaluation the RK4 integrator uses (not the batch one)."""
     J22 = jacobian_eq22(qs)
     x21 = fk_eq21(qs)
+    ee = _EndEffector(arm)
     for k in range(len(qs)):
-        x, J = ee_position_jacobian(arm, qs[k])
+        x, _, J6 = ee(qs[k], rotation=False)
         np.testing.assert_allclose(x, x21[k], rtol=0, atol=EXACT)
-        np.testing.assert_allclose(J, J22[k], rtol=0, atol=EXACT)
+        np.testing.assert_allclose(J6[:3], J22[k], rtol=0, atol=EXACT)
 
 
 def _central_difference(f, q: np.ndarray, h: float) -> np.ndarray:
