@@ -302,6 +302,59 @@ class Chain:
         return base, rod, length, row
 
 
+def point_bias_acceleration(
+    chain: Chain, poses: Poses, joint: int, point: Vec, dq: list, angular: bool = False
+) -> Vec:
+    """dJ/dt dq of the LOCAL_WORLD_ALIGNED Jacobian of a point fixed on ``joint``.
+
+    The time derivative of the columns of :meth:`Chain.point_jacobian` along the motion dq:
+    with w_k the angular velocity of joint k's parent body and v_k the velocity of joint k's
+    origin o_k as a point of that body (both by the usual recursion down the chain,
+    v_k = v_(k-1) + w_(k-1) x (o_k - o_(k-1)) (+ a_(k-1) dq_(k-1) below a prismatic joint)),
+    the axis moves as da_k/dt = w_k x a_k, so a revolute column a_k x (p - o_k) changes as
+    (w_k x a_k) x (p - o_k) + a_k x (v_p - v_k) (v_p = J dq, the point's velocity), its
+    angular part as w_k x a_k, and a prismatic column a_k as w_k x a_k. This is the linear
+    (then angular) classical acceleration of the point at zero joint acceleration.
+
+    Args:
+        dq: Joint velocities, one Value per velocity index (e.g. the rows of an (nv, N) array).
+        angular: Also return the 3 angular rows.
+
+    Returns:
+        3 Values (6 if ``angular``).
+    """
+    omega: Vec = ZERO  # angular velocity of the current body
+    vel: Vec = ZERO  # velocity of the current body's joint origin
+    origin: Vec = ZERO
+    terms = []
+    for k in chain.supports[joint]:
+        jt, a, o = chain.joints[k], poses.axis[k], poses.p[k]
+        qd = dq[jt.idx_v]
+        vel = [add(v, c) for v, c in zip(vel, cross(omega, vsub(o, origin)), strict=True)]
+        terms.append((jt.kind == "prismatic", a, o, cross(omega, a), vel, qd))
+        if jt.kind == "prismatic":
+            vel = [add(v, mul(ai, qd)) for v, ai in zip(vel, a, strict=True)]
+        else:
+            omega = [add(w, mul(ai, qd)) for w, ai in zip(omega, a, strict=True)]
+        origin = o
+    v_point = [add(v, c) for v, c in zip(vel, cross(omega, vsub(point, origin)), strict=True)]
+    lin: Vec = ZERO
+    ang: Vec = ZERO
+    for prismatic, a, o, da, v_k, qd in terms:
+        if prismatic:
+            dcol = da
+        else:
+            dcol = [
+                add(x, y)
+                for x, y in zip(
+                    cross(da, vsub(point, o)), cross(a, vsub(v_point, v_k)), strict=True
+                )
+            ]
+            ang = [add(s, mul(qd, d)) for s, d in zip(ang, da, strict=True)]
+        lin = [add(s, mul(qd, d)) for s, d in zip(lin, dcol, strict=True)]
+    return lin + ang if angular else lin
+
+
 def chunks(n: int, size: int):
     """Slices of ``range(n)`` of at most ``size`` samples."""
     for s in range(0, n, size):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -215,11 +216,9 @@ class _EndEffector:
     def __call__(self, q: np.ndarray, rotation: bool = True):
         """(x, R, J); R is None unless ``rotation``."""
         J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, _LWA)
-        oMi = self.data.oMi[self.frame.parentJoint]
-        if not rotation:
-            return oMi.act(self.frame.placement.translation), None, J
-        oMf = oMi * self.frame.placement
-        return oMf.translation, oMf.rotation, J
+        # the frame's placement from its joint's (computed above): one call, no SE3 product
+        oMf = pin.updateFramePlacement(self.model, self.data, self.fid)
+        return oMf.translation, (oMf.rotation if rotation else None), J
 
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -395,12 +394,111 @@ def _check_task(arm: Arm, circle: Circle, task: Task) -> None:
             )
 
 
+#: Largest internal RK4 step [s]: the paper's 2 ms (the default circle's sample interval) ...
+_MAX_STEP = 2e-3
+#: ... and no fewer steps per lap than the default circle has (4 s / 2 ms).
+_MIN_STEPS_PER_LAP = 2000
+
+
+def _vector_space(arm: Arm) -> bool:
+    """True if q is a plain vector: every joint 1-DOF revolute or prismatic (nq == nv and a
+    joint type :mod:`hydromanip.batch` knows), so that q interpolates like a vector."""
+    from .kinematics import chain_of
+
+    return arm.model.nq == arm.model.nv and chain_of(arm) is not None
+
+
+def samples_per_step(arm: Arm, circle: Circle) -> int:
+    """Samples per internal RK4 step of :func:`track`: the most whose step is no longer than
+    min(2 ms, period / 2000), at least 1 (always 1 where q is not a plain vector)."""
+    if not _vector_space(arm):
+        return 1
+    longest = min(_MAX_STEP, circle.period / _MIN_STEPS_PER_LAP)
+    return max(1, math.floor(longest * circle.rate * (1 + 1e-12)))
+
+
+def _step_nodes(n_lap: int, per_step: int) -> np.ndarray:
+    """Sample indices 0 = k_0 < k_1 < ... < k_M = n_lap of the step ends in a lap:
+    M = ceil(n_lap / per_step) steps of floor or ceil(n_lap / M) <= per_step samples."""
+    M = -(-n_lap // per_step)
+    return (np.arange(M + 1) * n_lap + M // 2) // M
+
+
+def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate: float):
+    """q at every sample from q and dq at the step ends (``Qn``, ``dQn``: laps x M + 1 rows),
+    by the cubic Hermite interpolant of each step (exact at the step ends)."""
+    M, n_lap = len(nodes) - 1, int(nodes[-1])
+    k = np.arange(n_lap)
+    seg = np.searchsorted(nodes, k, side="right") - 1
+    length = np.diff(nodes)[seg]
+    th = ((k - nodes[seg]) / length)[:, None]
+    H = (length / rate)[:, None]
+    h00, h10 = (1 + 2 * th) * (1 - th) ** 2, th * (1 - th) ** 2 * H
+    h01, h11 = th**2 * (3 - 2 * th), th**2 * (th - 1) * H
+    seg = (np.arange(laps)[:, None] * M + seg).ravel()
+    h00, h10, h01, h11 = (np.tile(c, (laps, 1)) for c in (h00, h10, h01, h11))
+    return h00 * Qn[seg] + h10 * dQn[seg] + h01 * Qn[seg + 1] + h11 * dQn[seg + 1]
+
+
+def _well_conditioned(J: np.ndarray) -> np.ndarray:
+    """:class:`_RateSolver`'s LU test on a stack of square J (K, n, n): the last pivot of
+    partial-pivoting LU (the pivot choice of LAPACK getrf) against the first."""
+    A = np.array(J, dtype=float)
+    K, n, _ = A.shape
+    idx = np.arange(K)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for c in range(n - 1):
+            p = c + np.argmax(np.abs(A[:, c:, c]), axis=1)
+            row, top = A[idx, p].copy(), A[:, c].copy()
+            A[:, c], A[idx, p] = row, top
+            lower = A[:, c + 1 :, c] / A[:, c, c][:, None]
+            A[:, c + 1 :, c + 1 :] -= lower[:, :, None] * A[:, None, c, c + 1 :]
+        return np.abs(A[:, -1, -1]) > _DAMP_BELOW * np.abs(A[:, 0, 0])
+
+
+def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, ddQ, err):
+    """The rate law and its derivative at all samples at once, for a square position task:
+    dq = J^-1 (c - k x) (c = dx_ref + k x_ref), ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq),
+    x, J and dJ dq from :mod:`hydromanip.batch`. Fills ``err`` everywhere and ``dQ``, ``ddQ``
+    where J passes the solver's LU test; returns that mask (the rest need the damped solve)."""
+    from .batch import as_array, chunks, point_bias_acceleration, tune_malloc
+
+    tune_malloc()
+    model, fid = arm.model, arm.robot.ee_id
+    joint, m = model.frames[fid].parentJoint, len(rows)
+    ok = np.zeros(len(Q), dtype=bool)
+    for sl in chunks(len(Q), 16384):
+        n = sl.stop - sl.start
+        poses = chain.poses(np.ascontiguousarray(Q[sl].T))
+        xs = chain.frame_position(poses, fid)
+        cols = chain.point_jacobian(poses, joint, xs)
+        x = np.stack([as_array(xs[r], n) for r in rows], axis=1)
+        J = np.zeros((n, m, model.nv))
+        for c, col in cols.items():
+            for i, r in enumerate(rows):
+                J[:, i, c] = col[r]
+        err[sl] = np.linalg.norm(x - x_ref[sl], axis=1)
+        good = ok[sl] = _well_conditioned(J)
+        Jg = J[good]
+        b = c_ref[sl][good] - gain * x[good]
+        dq = np.zeros((n, model.nv))
+        dq[good] = np.linalg.solve(Jg, b[..., None])[..., 0]
+        bias = point_bias_acceleration(chain, poses, joint, xs, list(np.ascontiguousarray(dq.T)))
+        bias = np.stack([as_array(bias[r], n) for r in rows], axis=1)[good]
+        db = acc_ref[sl][good] + gain * (vel_ref[sl][good] - (Jg @ dq[good][..., None])[..., 0])
+        dQ[sl][good] = dq[good]
+        ddQ[sl][good] = np.linalg.solve(Jg, (db - bias)[..., None])[..., 0]
+    return ok
+
+
 def track(
     arm: Arm,
     circle: Circle,
     task: Task | None = None,
     gain: float = 20.0,
     q0: np.ndarray | None = None,
+    *,
+    per_step: int | None = None,
 ) -> JointTrajectory:
     """Follow ``circle`` by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
 
@@ -408,7 +506,22 @@ def track(
     orientation error log3(R_0 R^T) against the start orientation R_0 (held constant).
     Accelerations are the analytic derivative of the rate law,
     ddq = J^+ (ddx_ref + k (dx_ref - J dq) - dJ dq) (exact for a square J; for a redundant arm
-    the null-space part is the posture term's -k_p N dq), with dJ dq from Pinocchio.
+    the null-space part is the posture term's -k_p N dq).
+
+    Step and dense output: RK4 steps over whole numbers of samples, the most whose step is no
+    longer than H_max = min(2 ms, period / 2000) (:func:`samples_per_step`; never shorter than
+    the sample interval: at <= 500 Hz on a 4 s lap every sample is a step, as in the paper).
+    q between the step ends is the cubic Hermite interpolant of q and dq there (dq at a step
+    start is RK4's first stage, at no cost), as scipy's solve_ivp dense output; dq and ddq at
+    every sample are then the rate law and its derivative at that q. Both errors are O(H^4):
+    RK4's global error, measured ~1.5e-11 m (5e-11 rad) at 2 ms on the default circle and
+    scaling as H^4, dominates; the interpolant adds H^4/384 max|q''''| (~1e-14 rad at 2 ms).
+    Joints that are not plain vectors (continuous joints) step at every sample.
+
+    Where the task is square and position only and the joints are batch-supported, x, J,
+    dq, dJ dq and ddq of all samples are evaluated at once (:mod:`hydromanip.batch`); damped
+    samples near a singularity, redundant arms and orientation rows take the per-sample path,
+    with dJ from Pinocchio.
 
     Args:
         arm: The arm.
@@ -416,6 +529,8 @@ def track(
         task: The task space (default: position x, y, z).
         gain: Feedback gain k [1/s] that pulls integration drift back onto the path.
         q0: Start configuration; default found by bounded least squares.
+        per_step: Samples per RK4 step (default :func:`samples_per_step`; 1: a step per
+            sample).
 
     Raises:
         TrajectoryError: The path leaves the reachable workspace (says how far), or the task
@@ -433,37 +548,60 @@ def track(
     ang_rows = _index([r - 3 for r in task.rows if r >= 3])
     lin, ang = _index(lin), _index(ang)
     t = circle.times()
-    N, h = len(t), 1.0 / circle.rate
+    N, n_lap = len(t), circle.samples_per_lap
+    if per_step is None:
+        per_step = samples_per_step(arm, circle)
+    elif isinstance(per_step, bool) or int(per_step) != per_step or per_step < 1:
+        raise ConfigError(f"per_step must be a whole number >= 1, got {per_step}")
+    elif per_step > 1 and not _vector_space(arm):
+        raise ConfigError("per_step > 1 needs revolute or prismatic joints only")
+    nodes = _step_nodes(n_lap, int(per_step))
+    M = len(nodes) - 1
     if q0 is None:
         q0 = check_reachable(arm, circle, task.rows)
     q = np.asarray(q0, float)
     ee, solve = _EndEffector(arm), _RateSolver(arm, redundant=m < model.nv)
     R0 = ee(q)[1].copy()
-    # The reference at every sample, the one after the last, and every half step, once.
+    # The reference at every sample and the one after the last; at the step ends and the
+    # step midpoints of a lap (the laps repeat it), once.
     full = circle.reference(np.arange(N + 1) / circle.rate)
-    half = circle.reference(t + h / 2)
     has_ang = len(ang_rows_list) > 0
 
-    def rhs(x, R, xr, dxr):
-        """Right-hand side b of J dq = b: feedforward plus feedback, weighted rows."""
+    def feed(ref):
+        """dx_ref + k x_ref on the position rows: the part of the rate law's right-hand side
+        known before x."""
+        return ref[1][:, pos_rows] + gain * ref[0][:, pos_rows]
+
+    # ... at the step ends and midpoints of a lap (the laps repeat it), once.
+    cn = list(feed(circle.reference(nodes / circle.rate)))
+    cm = list(feed(circle.reference((nodes[:-1] + nodes[1:]) / (2 * circle.rate))))
+    H = (np.diff(nodes) / circle.rate).tolist()
+    # q + v where q is a plain vector (as fast as pin.integrate, and exact), else integrate
+    advance = np.add if _vector_space(arm) else functools.partial(pin.integrate, model)
+
+    def rhs(x, R, c):
+        """Right-hand side b of J dq = b, feedforward plus feedback (c - k x on the position
+        rows, c from feed()), weighted rows."""
         if not has_ang:
-            return dxr[pos_rows] + gain * (xr[pos_rows] - x[pos_rows])
+            return c - gain * x[pos_rows]
         b = np.empty(m)
-        b[lin] = dxr[pos_rows] + gain * (xr[pos_rows] - x[pos_rows])
+        b[lin] = c - gain * x[pos_rows]
         b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
         return b * w
 
-    def f(ref, k, qk):
+    def f(c, qk):
         x, R, J6 = ee(qk, has_ang)
         J = J6[rows] * w[:, None] if has_ang else J6[rows]
-        return solve(J, rhs(x, R, ref[0][k], ref[1][k]), solve.posture(qk))
+        return solve(J, rhs(x, R, c), solve.posture(qk))
 
-    def step(k, q):
-        k1 = f(full, k, q)
-        k2 = f(half, k, pin.integrate(model, q, k1 * h / 2))
-        k3 = f(half, k, pin.integrate(model, q, k2 * h / 2))
-        k4 = f(full, k + 1, pin.integrate(model, q, k3 * h))
-        return pin.integrate(model, q, (k1 + 2 * k2 + 2 * k3 + k4) * h / 6)
+    def step(j, q):
+        """(q after step j of a lap, dq at its start)."""
+        h = H[j]
+        k1 = f(cn[j], q)
+        k2 = f(cm[j], advance(q, (h / 2) * k1))
+        k3 = f(cm[j], advance(q, (h / 2) * k2))
+        k4 = f(cn[j + 1], advance(q, h * k3))
+        return advance(q, (h / 6) * (k1 + k4 + 2 * (k2 + k3))), k1
 
     if m < model.nv:
         # A redundant arm's null-space posture settles over unrecorded laps (until a lap
@@ -471,24 +609,37 @@ def track(
         # are periodic and the net mechanical work over them vanishes.
         for _ in range(_WARMUP_LAPS):
             start = q
-            for k in range(circle.samples_per_lap):
-                q = step(k, q)
+            for j in range(M):
+                q = step(j, q)[0]
             if np.max(np.abs(q - start)) < _PERIODIC_TOL:
                 break
-    Q = np.empty((N, model.nq))
-    for k in range(N):
-        Q[k] = q
-        q = step(k, q)
+    Qn, dQn = np.empty((circle.laps * M + 1, model.nq)), np.empty((circle.laps * M + 1, model.nv))
+    for lap in range(circle.laps):
+        for j in range(M):
+            Qn[lap * M + j] = q
+            q, dQn[lap * M + j] = step(j, q)
+    Qn[-1], dQn[-1] = q, f(cn[M], q)
+    Q = Qn[:-1] if n_lap == M else _hermite(nodes, circle.laps, Qn, dQn, circle.rate)
     dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
     err, damped = np.empty(N), np.zeros(N, dtype=bool)
     x_ref, dx_ref, ddx_ref = full[0][:N], full[1][:N], full[2][:N]
     vel_ref, acc_ref = np.zeros((N, m)), np.zeros((N, m))
     vel_ref[:, lin], acc_ref[:, lin] = dx_ref[:, pos_rows], ddx_ref[:, pos_rows]
-    for k in range(N):
+    c_ref = feed(full)
+    per_sample = np.ones(N, dtype=bool)
+    from .kinematics import chain_of
+
+    chain = chain_of(arm)
+    if chain is not None and m == model.nv and not has_ang:
+        pos = list(task.rows)
+        per_sample = ~_rates_batch(
+            arm, chain, Q, pos, gain, x_ref[:, pos], c_ref, vel_ref, acc_ref, dQ, ddQ, err
+        )
+    for k in np.flatnonzero(per_sample):
         x, R, J6 = ee(Q[k], has_ang)
         J = J6[rows] * w[:, None]
         err[k] = np.linalg.norm((x - x_ref[k])[pos_rows])
-        b = rhs(x, R, x_ref[k], dx_ref[k])
+        b = rhs(x, R, c_ref[k])
         z = solve.posture(Q[k])
         dQ[k] = solve(J, b, z)
         damped[k] = solve.damped
