@@ -1,0 +1,270 @@
+"""track()'s fast paths against their oracles: the closed-form dJ/dt dq against Pinocchio, the
+batched LU test against LAPACK's, the dense output (RK4 steps longer than the sample interval,
+cubic Hermite q in between) against a per-sample RK4 of the same problem, and the batched rate
+law against the per-sample one."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from paper_arm import fk_eq21
+from scipy.linalg import lapack
+from test_batch import _configurations, _generic_model
+from test_trajectory import ik_closed_form
+
+from hydromanip import trajectory as tj
+from hydromanip.actuators import ActuatorConfig, load_actuators
+from hydromanip.arm import build_arm
+from hydromanip.batch import Chain, point_bias_acceleration
+from hydromanip.placement import place_circle
+from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.trajectory import Circle, Task, check_reachable, samples_per_step, track
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+
+
+#: The bench's circle: 10,000 samples per lap (0.4 ms), RK4 steps of 2 ms (5 samples).
+BENCH = Circle(laps=1, rate=2500.0)
+
+
+@pytest.fixture(scope="module")
+def q0(arm):
+    return check_reachable(arm, BENCH)
+
+
+@pytest.fixture(scope="module")
+def dense(arm, q0):
+    return track(arm, BENCH, q0=q0)
+
+
+@pytest.fixture(scope="module")
+def fine(arm, q0):
+    """The same problem, RK4 at every sample (the behaviour before dense output)."""
+    return track(arm, BENCH, q0=q0, per_step=1)
+
+
+def _column(values, n):
+    return np.stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values], axis=1)
+
+
+# --- dJ/dt dq in closed form --------------------------------------------------------------
+
+
+def _check_bias(model, qs, dqs, frames):
+    data, chain = model.createData(), Chain(model)
+    n = len(qs)
+    poses = chain.poses(np.ascontiguousarray(qs.T))
+    dqT = list(np.ascontiguousarray(dqs.T))
+    worst = 0.0
+    for fid in frames:
+        joint = model.frames[fid].parentJoint
+        p = chain.frame_position(poses, fid)
+        mine = _column(point_bias_acceleration(chain, poses, joint, p, dqT, angular=True), n)
+        lin = _column(point_bias_acceleration(chain, poses, joint, p, dqT), n)
+        np.testing.assert_array_equal(lin, mine[:, :3])
+        for s in range(n):
+            pin.computeJointJacobiansTimeVariation(model, data, qs[s], dqs[s])
+            ref = pin.getFrameJacobianTimeVariation(model, data, fid, LWA) @ dqs[s]
+            pin.forwardKinematics(model, data, qs[s], dqs[s], np.zeros(model.nv))
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
+            # two independent evaluations of sums of a few dozen products of O(1) terms
+            # (|dJ dq| up to ~10 here): ~1e-14 found; 1e-12 is the brief's bound
+            np.testing.assert_allclose(mine[s], ref, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(mine[s], acc, rtol=0, atol=1e-12)
+            worst = max(worst, np.abs(ref).max())
+    assert worst > 1.0  # the bound is tight against the values compared
+
+
+def test_bias_acceleration_equals_pinocchio_on_every_joint_type():
+    # revolute (aligned and not), prismatic (aligned and not), continuous (its q a unit
+    # complex number, as randomConfiguration draws it), rotated placements
+    model = _generic_model()
+    rng = np.random.default_rng(11)
+    box = np.ones(model.nq)
+    qs = np.array([pin.randomConfiguration(model, -box, box) for _ in range(40)])
+    dqs = rng.normal(size=(40, model.nv)) * 2
+    _check_bias(model, qs, dqs, [model.getFrameId(f"f{k}") for k in range(7)])
+
+
+def test_bias_acceleration_equals_pinocchio_on_the_paper_arm(arm):
+    rng = np.random.default_rng(12)
+    qs = _configurations(arm, 200, 13)  # includes the near-singular ones
+    dqs = rng.normal(size=(200, 3)) * 3
+    _check_bias(arm.model, qs, dqs, [arm.robot.ee_id])
+
+
+# --- the batched LU test --------------------------------------------------------------------
+
+
+def test_batched_lu_test_equals_lapack_pivots():
+    rng = np.random.default_rng(14)
+    gesv = lapack.get_lapack_funcs("gesv", (np.zeros((2, 2)),))
+    for n in (1, 2, 3, 6):
+        A = rng.normal(size=(3000, n, n))
+        # near-singular ones: a column nearly a combination of the others, at ratios spanning
+        # the threshold 1e-4; and exactly singular ones
+        if n > 1:
+            eps = 10.0 ** rng.uniform(-8, 0, 1500)
+            A[:1500, :, -1] = (A[:1500, :, :-1] @ rng.normal(size=(1500, n - 1, 1)))[..., 0]
+            A[:1500, :, -1] += eps[:, None] * rng.normal(size=(1500, n))
+            A[1500:1600, :, -1] = A[1500:1600, :, 0]
+        A[1600:1700] = 0.0
+        mine = tj._well_conditioned(A)
+        ratio = np.empty(len(A))
+        for k, a in enumerate(A):
+            lu, _, _, info = gesv(a, np.ones(n))
+            ratio[k] = abs(lu[-1, -1]) / abs(lu[0, 0]) if info == 0 else 0.0
+        # the pivots of two LU evaluations differ by rounding: a ratio within 1e-9 of the
+        # threshold may fall either way (none in practice)
+        clear = np.abs(ratio / tj._DAMP_BELOW - 1) > 1e-9
+        np.testing.assert_array_equal(mine[clear], (ratio > tj._DAMP_BELOW)[clear])
+        assert (~mine).sum() > 100 if n > 1 else True
+
+
+# --- dense output ---------------------------------------------------------------------------
+
+
+def test_step_rule():
+    arm3 = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+    assert samples_per_step(arm3, Circle()) == 1  # 500 Hz, 4 s: a step per sample (the paper)
+    assert samples_per_step(arm3, BENCH) == 5  # 2 ms steps
+    assert samples_per_step(arm3, Circle(rate=100)) == 1  # never longer than H_max...
+    assert samples_per_step(arm3, Circle(period=1.0, rate=2500)) == 1  # period / 2000 = 0.5 ms
+    assert samples_per_step(arm3, Circle(period=20.0, rate=2500)) == 5  # ... nor than 2 ms
+    # steps of whole samples, as equal as possible, none longer than the rule's
+    for n_lap, per in [(10000, 5), (9999, 5), (7, 3), (5, 5), (4, 1)]:
+        nodes = tj._step_nodes(n_lap, per)
+        assert nodes[0] == 0 and nodes[-1] == n_lap
+        steps = np.diff(nodes)
+        assert steps.min() >= 1 and steps.max() <= per and np.ptp(steps) <= 1
+
+
+def test_dense_output_at_the_step_ends_is_rk4_at_the_step_rate(arm, q0, dense):
+    # RK4 at 500 Hz (a step per sample) visits the same states: the same steps from the same
+    # q0, references at the same times (k/500 s against 5k/2500 s: equal up to an ulp)
+    coarse = track(arm, Circle(laps=1, rate=500.0), q0=q0)
+    np.testing.assert_allclose(dense.q[::5], coarse.q, rtol=0, atol=1e-14)
+
+
+def test_dense_output_equals_per_sample_rk4(arm, dense, fine):
+    """The dense q differs from RK4 at every sample by (i) RK4's global error at the 2 ms step
+    against the 0.4 ms one (H^4: 625x apart, so (i) is the 2 ms error itself, ~5e-11 rad),
+    measured at the step ends where the interpolant is exact, plus (ii) the cubic Hermite
+    error between them, <= H^4/384 max|q''''| (q'''' from second differences of ddq); (i) is
+    smooth in time, so between the step ends it interpolates to within 5% of its end values."""
+    at_nodes = np.abs(dense.q[::5] - fine.q[::5]).max(axis=0)
+    h, H = 1 / BENCH.rate, 5 / BENCH.rate
+    snap = np.abs(fine.ddq[2:] - 2 * fine.ddq[1:-1] + fine.ddq[:-2]).max(axis=0) / h**2
+    hermite = H**4 / 384 * snap
+    diff = np.abs(dense.q - fine.q).max(axis=0)
+    assert np.all(diff <= 1.05 * at_nodes + hermite), (diff, at_nodes, hermite)
+    assert at_nodes.max() < 1e-10 and hermite.max() < 1e-12  # both small: no loose bound
+    # the RK4 error of the 2 ms step, not the interpolant, is what is left: against the
+    # closed-form IK the dense q is as good as RK4 at the paper's 2 ms (5e-11 rad found)
+    exact = ik_closed_form(dense.x_ref)
+    assert np.abs(dense.q - exact).max() < 1e-10
+    assert np.abs(fine.q - exact).max() < 1e-12  # 0.4 ms: 625x better (8e-14 found)
+
+
+def test_dense_output_tracks_at_the_default_circles_level(arm, dense):
+    default = track(arm, Circle(laps=1))
+    err = np.linalg.norm(fk_eq21(dense.q) - dense.x_ref, axis=1).max()
+    err_default = np.linalg.norm(fk_eq21(default.q) - default.x_ref, axis=1).max()
+    assert err <= 1.05 * err_default  # found 1.55e-11 against 1.54e-11 m
+    assert err < 3e-11
+
+
+def test_dense_rates_are_the_rate_law_at_the_interpolated_q(dense):
+    # dq = J^-1 (dx_ref + k (x_ref - x)) at each q, through the closed forms of eq. 21 and 22
+    from paper_arm import jacobian_eq22
+
+    b = dense.dx_ref + 20.0 * (dense.x_ref - fk_eq21(dense.q))
+    dq = np.linalg.solve(jacobian_eq22(dense.q), b[..., None])[..., 0]
+    # |J^-1| <= 4.6 rad/m, |b| ~ 0.13 m/s, and dx_ref + k x_ref is formed first (|.| ~ 16 m/s,
+    # its rounding ~4e-15): ~1e-14 rad/s found
+    np.testing.assert_allclose(dense.dq, dq, rtol=0, atol=1e-12)
+
+
+# --- batched rate law against the per-sample one ------------------------------------------
+
+
+def _per_sample_only(monkeypatch):
+    """Make track() take the per-sample path for every sample."""
+    monkeypatch.setattr(tj, "_rates_batch", lambda arm, chain, Q, *a: np.zeros(len(Q), bool))
+
+
+def _check_same(fast, ref):
+    np.testing.assert_array_equal(fast.q, ref.q)
+    # the same formulas, one batched with the closed-form dJ dq, one with Pinocchio's dJ:
+    # rounding only (|dq| ~ 0.3 rad/s, |ddq| ~ 1 rad/s^2; ~1e-15 found)
+    np.testing.assert_allclose(fast.dq, ref.dq, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(fast.ddq, ref.ddq, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(fast.damped, ref.damped)
+
+
+def test_batched_rates_equal_per_sample_rates(arm, q0, dense, monkeypatch):
+    _per_sample_only(monkeypatch)
+    _check_same(dense, track(arm, BENCH, q0=q0))
+
+
+def test_samples_failing_the_lu_test_take_the_per_sample_path(arm, dense, q0, monkeypatch):
+    # a random half declared ill-conditioned: those go through the per-sample solver, which
+    # finds them well conditioned (the path is) and gives the same numbers
+    rng = np.random.default_rng(15)
+    keep = tj._well_conditioned
+    monkeypatch.setattr(tj, "_well_conditioned", lambda J: keep(J) & (rng.random(len(J)) < 0.5))
+    _check_same(track(arm, BENCH, q0=q0), dense)
+
+
+def test_planar_arm_batched_rates_equal_per_sample_rates(monkeypatch):
+    # a square 2-row position task (xy) of a 2-DOF arm
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        two = build_arm(load_robot("asr_twodof"), ActuatorConfig())
+        task = Task("xy")
+        circle = place_circle(two, Circle(laps=1, rate=1000.0, normal=(0, 0, 1)), task).circle
+    assert samples_per_step(two, circle) == 2
+    fast = track(two, circle, task)
+    _per_sample_only(monkeypatch)
+    _check_same(fast, track(two, circle, task))
+
+
+# --- orientation rows and redundant arms: dense q, per-sample rates -------------------------
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_arm(load_robot("ur5"), ActuatorConfig())
+
+
+@pytest.mark.parametrize("axes", ["xyzrxryrz", "xyz"])
+def test_ur5_dense_output_equals_per_sample_rk4(ur5, axes):
+    task = Task(axes, length_scale=0.5)
+    template = Circle(laps=1, period=2.0, rate=2000.0)
+    circle = place_circle(ur5, template, task).circle
+    assert samples_per_step(ur5, circle) == 2  # period / 2000 = 1 ms: 2 samples
+    dense = track(ur5, circle, task)
+    fine = track(ur5, circle, task, per_step=1)
+    # as for the paper's arm: the 1 ms step's RK4 error at the step ends, plus the Hermite
+    # error between them (H^4/384 |q''''|, with |q''''| < 1e3 rad/s^4 here: < 3e-12 rad)
+    at_nodes = np.abs(dense.q[::2] - fine.q[::2]).max()
+    assert np.abs(dense.q - fine.q).max() <= 1.05 * at_nodes + 3e-12
+    assert at_nodes < 1e-9
+    # the end effector follows the circle, and in 6D the orientation is held
+    ee = tj._EndEffector(ur5)
+    poses = [ee(q) for q in dense.q[::50]]
+    x = np.array([p[0] for p in poses])
+    assert np.abs(x - dense.x_ref[::50]).max() < 1e-9
+    if axes == "xyzrxryrz":
+        R0 = poses[0][1]
+        assert max(np.linalg.norm(pin.log3(R0 @ p[1].T)) for p in poses) < 1e-9
