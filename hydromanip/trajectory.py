@@ -240,6 +240,22 @@ def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds
     return float(np.linalg.norm(sol.fun)), sol.x
 
 
+def _newton(arm: Arm, x: np.ndarray, q: np.ndarray, pos: list[int], bounds, iterations=8):
+    """Gauss-Newton (minimum-norm steps) from a warm start ``q``: (distance [m], q) if it puts
+    the end effector within 1e-12 m of ``x`` inside ``bounds``, else None (the caller then
+    runs the bounded least squares). ~20x cheaper than least_squares from a nearby start."""
+    ee, target = _EndEffector(arm), np.asarray(x, float)[pos]
+    for _ in range(iterations):
+        xq, _, J6 = ee(q, rotation=False)
+        r = xq[pos] - target
+        dist = float(np.linalg.norm(r))
+        if dist < 1e-12:
+            inside = np.all(q >= bounds[0]) and np.all(q <= bounds[1])
+            return (dist, q) if inside else None
+        q = pin.integrate(arm.model, q, -np.linalg.lstsq(J6[pos], r, rcond=None)[0])
+    return None
+
+
 def _limits(arm: Arm):
     """(finite mask, mid-range (0 where unlimited), bounds for least squares) of the joints."""
     lo, hi = arm.lower, arm.upper
@@ -258,7 +274,8 @@ def _closest(arm: Arm, x, rows, limited: bool, seed: int = 0, start=None):
     lo, hi = arm.lower, arm.upper
     pos = [r for r in rows if r < 3]
     if start is not None:
-        return _reach_error(arm, x, start, pos, bounds)
+        hit = _newton(arm, x, start, pos, bounds)
+        return hit if hit is not None else _reach_error(arm, x, start, pos, bounds)
     rng = np.random.default_rng(seed)
     best = (np.inf, mid)
     for attempt in range(12):
@@ -440,55 +457,111 @@ def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate
     return h00 * Qn[seg] + h10 * dQn[seg] + h01 * Qn[seg + 1] + h11 * dQn[seg + 1]
 
 
-def _well_conditioned(J: np.ndarray) -> np.ndarray:
-    """:class:`_RateSolver`'s LU test on a stack of square J (K, n, n): the last pivot of
-    partial-pivoting LU (the pivot choice of LAPACK getrf) against the first."""
-    A = np.array(J, dtype=float)
-    K, n, _ = A.shape
-    idx = np.arange(K)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for c in range(n - 1):
-            p = c + np.argmax(np.abs(A[:, c:, c]), axis=1)
-            row, top = A[idx, p].copy(), A[:, c].copy()
-            A[:, c], A[idx, p] = row, top
-            lower = A[:, c + 1 :, c] / A[:, c, c][:, None]
-            A[:, c + 1 :, c + 1 :] -= lower[:, :, None] * A[:, None, c, c + 1 :]
-        return np.abs(A[:, -1, -1]) > _DAMP_BELOW * np.abs(A[:, 0, 0])
+class _BatchLU:
+    """Partial-pivoting LU of a stack of small square matrices (the pivot choice of LAPACK
+    getrf: the first largest |entry| of the column), structure of arrays: ``A[i][j]`` is entry
+    (i, j) over the K matrices, a float or a (K,) array."""
+
+    def __init__(self, A: list):
+        n = len(A)
+        K = max(np.size(v) for row in A for v in row)
+        U = [[np.array(np.broadcast_to(v, (K,)), dtype=float) for v in row] for row in A]
+        self.swaps = []
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for c in range(n - 1):
+                p = np.argmax(np.abs(np.stack([U[i][c] for i in range(c, n)])), axis=0)
+                self.swaps.append(p)
+                U[c:] = _swap(U[c:], p)
+                for i in range(c + 1, n):
+                    low = U[i][c] = U[i][c] / U[c][c]
+                    for j in range(c + 1, n):
+                        U[i][j] = U[i][j] - low * U[c][j]
+        self.U, self.n = U, n
+
+    def well_conditioned(self) -> np.ndarray:
+        """:class:`_RateSolver`'s test: the last pivot against the first, > _DAMP_BELOW."""
+        with np.errstate(invalid="ignore"):
+            return np.abs(self.U[-1][-1]) > _DAMP_BELOW * np.abs(self.U[0][0])
+
+    def solve(self, b: list) -> list:
+        """x of A x = b, ``b`` a list of n (K,) arrays (meaningless where a pivot is 0)."""
+        n, U = self.n, self.U
+        y = list(b)
+        for c, p in enumerate(self.swaps):
+            y[c:] = _swap(y[c:], p)
+        x = [None] * n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for i in range(n):
+                for j in range(i):
+                    y[i] = y[i] - U[i][j] * y[j]
+            for i in reversed(range(n)):
+                s = y[i]
+                for j in range(i + 1, n):
+                    s = s - U[i][j] * x[j]
+                x[i] = s / U[i][i]
+        return x
+
+
+def _sum(values: list):
+    """Sum of Values (floats or arrays), folding 0 constants."""
+    from .batch import add
+
+    return functools.reduce(add, values, 0.0)
+
+
+def _swap(rows: list, p: np.ndarray) -> list:
+    """``rows`` with, per batch entry, row 0 and row p exchanged (a row: an array or a list of
+    arrays)."""
+    if len(rows) == 1:
+        return rows
+    if isinstance(rows[0], list):
+        cols = [_swap([r[j] for r in rows], p) for j in range(len(rows[0]))]
+        return [[col[i] for col in cols] for i in range(len(rows))]
+    top = np.choose(p, rows)
+    return [top] + [np.where(p == i, rows[0], r) for i, r in enumerate(rows) if i > 0]
+
+
+#: Samples per chunk of the batched rate law (the working set stays in cache).
+_CHUNK = 16384
 
 
 def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, ddQ, err):
     """The rate law and its derivative at all samples at once, for a square position task:
     dq = J^-1 (c - k x) (c = dx_ref + k x_ref), ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq),
-    x, J and dJ dq from :mod:`hydromanip.batch`. Fills ``err`` everywhere and ``dQ``, ``ddQ``
-    where J passes the solver's LU test; returns that mask (the rest need the damped solve)."""
-    from .batch import as_array, chunks, point_bias_acceleration, tune_malloc
+    x, J and dJ dq from :mod:`hydromanip.batch`, one LU per J. Fills ``err`` everywhere and
+    ``dQ``, ``ddQ`` where J passes the solver's LU test; returns that mask (the rest need the
+    damped solve)."""
+    from .batch import as_array, mul, point_bias_acceleration
 
-    tune_malloc()
     model, fid = arm.model, arm.robot.ee_id
-    joint, m = model.frames[fid].parentJoint, len(rows)
+    joint, nv = model.frames[fid].parentJoint, model.nv
     ok = np.zeros(len(Q), dtype=bool)
-    for sl in chunks(len(Q), 16384):
+    for start in range(0, len(Q), _CHUNK):
+        sl = slice(start, min(start + _CHUNK, len(Q)))
         n = sl.stop - sl.start
         poses = chain.poses(np.ascontiguousarray(Q[sl].T))
         xs = chain.frame_position(poses, fid)
         cols = chain.point_jacobian(poses, joint, xs)
-        x = np.stack([as_array(xs[r], n) for r in rows], axis=1)
-        J = np.zeros((n, m, model.nv))
-        for c, col in cols.items():
-            for i, r in enumerate(rows):
-                J[:, i, c] = col[r]
-        err[sl] = np.linalg.norm(x - x_ref[sl], axis=1)
-        good = ok[sl] = _well_conditioned(J)
-        Jg = J[good]
-        b = c_ref[sl][good] - gain * x[good]
-        dq = np.zeros((n, model.nv))
-        dq[good] = np.linalg.solve(Jg, b[..., None])[..., 0]
-        bias = point_bias_acceleration(chain, poses, joint, xs, list(np.ascontiguousarray(dq.T)))
-        bias = np.stack([as_array(bias[r], n) for r in rows], axis=1)[good]
-        db = acc_ref[sl][good] + gain * (vel_ref[sl][good] - (Jg @ dq[good][..., None])[..., 0])
-        dQ[sl][good] = dq[good]
-        ddQ[sl][good] = np.linalg.solve(Jg, (db - bias)[..., None])[..., 0]
+        J = [[cols[c][r] if c in cols else 0.0 for c in range(nv)] for r in rows]
+        x = [as_array(xs[r], n) for r in rows]
+        cr, vr, ar, xr = (np.ascontiguousarray(a[sl].T) for a in (c_ref, vel_ref, acc_ref, x_ref))
+        err[sl] = np.sqrt(sum((xi - xri) ** 2 for xi, xri in zip(x, xr, strict=True)))
+        lu = _BatchLU(J)
+        good = ok[sl] = _well_conditioned(lu)
+        dq = lu.solve([c - gain * xi for c, xi in zip(cr, x, strict=True)])
+        dq = [np.where(good, d, 0.0) for d in dq]
+        bias = point_bias_acceleration(chain, poses, joint, xs, dq)
+        Jdq = [_sum([mul(Jij, d) for Jij, d in zip(row, dq, strict=True)]) for row in J]
+        db = [a + gain * (v - jd) - bias[r] for a, v, jd, r in zip(ar, vr, Jdq, rows, strict=True)]
+        ddq = lu.solve(db)
+        dQ[sl][good] = np.stack(dq, axis=1)[good]
+        ddQ[sl][good] = np.stack(ddq, axis=1)[good]
     return ok
+
+
+def _well_conditioned(lu: _BatchLU) -> np.ndarray:
+    """Where the batch LU passes the rate solver's test (a hook for the tests)."""
+    return lu.well_conditioned()
 
 
 def track(

@@ -117,7 +117,15 @@ def test_batched_lu_test_equals_lapack_pivots():
             A[:1500, :, -1] += eps[:, None] * rng.normal(size=(1500, n))
             A[1500:1600, :, -1] = A[1500:1600, :, 0]
         A[1600:1700] = 0.0
-        mine = tj._well_conditioned(A)
+        lu = tj._BatchLU([[A[:, i, j] for j in range(n)] for i in range(n)])
+        mine = lu.well_conditioned()
+        # and its solve is LAPACK's where well conditioned (ratio > 1e-4: cond <~ 1e5, so the
+        # two backward-stable solves agree to ~1e5 eps relative)
+        b = rng.normal(size=(len(A), n))
+        x = np.stack(lu.solve(list(b.T)), axis=1)[mine]
+        ref = np.linalg.solve(A[mine], b[mine][..., None])[..., 0]
+        scale = np.abs(ref).max(axis=1, keepdims=True)
+        assert np.all(np.abs(x - ref) <= 1e-10 * scale)
         ratio = np.empty(len(A))
         for k, a in enumerate(A):
             lu, _, _, info = gesv(a, np.ones(n))
@@ -220,7 +228,12 @@ def test_samples_failing_the_lu_test_take_the_per_sample_path(arm, dense, q0, mo
     # finds them well conditioned (the path is) and gives the same numbers
     rng = np.random.default_rng(15)
     keep = tj._well_conditioned
-    monkeypatch.setattr(tj, "_well_conditioned", lambda J: keep(J) & (rng.random(len(J)) < 0.5))
+
+    def half(lu):
+        good = keep(lu)
+        return good & (rng.random(len(good)) < 0.5)
+
+    monkeypatch.setattr(tj, "_well_conditioned", half)
     _check_same(track(arm, BENCH, q0=q0), dense)
 
 
@@ -268,3 +281,10 @@ def test_ur5_dense_output_equals_per_sample_rk4(ur5, axes):
     if axes == "xyzrxryrz":
         R0 = poses[0][1]
         assert max(np.linalg.norm(pin.log3(R0 @ p[1].T)) for p in poses) < 1e-9
+
+
+def test_batched_rates_do_not_depend_on_the_chunk_size(arm, q0, dense, monkeypatch):
+    monkeypatch.setattr(tj, "_CHUNK", 999)
+    chunked = track(arm, BENCH, q0=q0)
+    for field in ("q", "dq", "ddq", "damped"):
+        np.testing.assert_array_equal(getattr(chunked, field), getattr(dense, field))
