@@ -582,19 +582,21 @@ def track(
     the null-space part is the posture term's -k_p N dq).
 
     Step and dense output: RK4 steps over whole numbers of samples, the most whose step is no
-    longer than H_max = min(2 ms, period / 2000) (:func:`samples_per_step`; never shorter than
-    the sample interval: at <= 500 Hz on a 4 s lap every sample is a step, as in the paper).
-    q between the step ends is the cubic Hermite interpolant of q and dq there (dq at a step
-    start is RK4's first stage, at no cost), as scipy's solve_ivp dense output; dq and ddq at
-    every sample are then the rate law and its derivative at that q. Both errors are O(H^4):
-    RK4's global error, measured ~1.5e-11 m (5e-11 rad) at 2 ms on the default circle and
-    scaling as H^4, dominates; the interpolant adds H^4/384 max|q''''| (~1e-14 rad at 2 ms).
-    Joints that are not plain vectors (continuous joints) step at every sample.
+    longer than H_max = min(2 ms, period / 2000) (:func:`samples_per_step`), and never shorter
+    than the sample interval: at <= 500 Hz on a 4 s lap (the default) every sample is a step,
+    as in the paper. q between the step ends is the cubic Hermite interpolant of q and dq
+    there (dq at a step start is RK4's first stage, at no cost), as scipy's solve_ivp dense
+    output does; dq and ddq at every sample are then the rate law and its derivative at that
+    q. Both errors are O(H^4). RK4's global error dominates: on the paper's arm it is
+    1.5e-11 m (5e-11 rad) at 2 ms on the default circle, and measured to scale as
+    (H / period)^4 x period^2, so the rule keeps it at or below that level on any circle; the
+    interpolant adds at most H^4/384 max|q''''| (< 1e-13 rad at 2 ms). Joints whose q is not
+    a plain vector (continuous joints) step at every sample.
 
-    Where the task is square and position only and the joints are batch-supported, x, J,
-    dq, dJ dq and ddq of all samples are evaluated at once (:mod:`hydromanip.batch`); damped
-    samples near a singularity, redundant arms and orientation rows take the per-sample path,
-    with dJ from Pinocchio.
+    Where the task is square and position only and the joints are batch-supported, x, J, dq,
+    dJ dq (closed form, :func:`hydromanip.batch.point_bias_acceleration`) and ddq of all
+    samples are evaluated at once; samples that fail the LU conditioning test, redundant
+    arms and orientation rows take the per-sample path, with dJ from Pinocchio.
 
     Args:
         arm: The arm.
@@ -603,7 +605,7 @@ def track(
         gain: Feedback gain k [1/s] that pulls integration drift back onto the path.
         q0: Start configuration; default found by bounded least squares.
         per_step: Samples per RK4 step (default :func:`samples_per_step`; 1: a step per
-            sample).
+            sample, as before dense output); always 1 where q is not a plain vector.
 
     Raises:
         TrajectoryError: The path leaves the reachable workspace (says how far), or the task
@@ -622,13 +624,9 @@ def track(
     lin, ang = _index(lin), _index(ang)
     t = circle.times()
     N, n_lap = len(t), circle.samples_per_lap
-    if per_step is None:
+    if per_step is None or not _vector_space(arm):
         per_step = samples_per_step(arm, circle)
-    elif isinstance(per_step, bool) or int(per_step) != per_step or per_step < 1:
-        raise ConfigError(f"per_step must be a whole number >= 1, got {per_step}")
-    elif per_step > 1 and not _vector_space(arm):
-        raise ConfigError("per_step > 1 needs revolute or prismatic joints only")
-    nodes = _step_nodes(n_lap, int(per_step))
+    nodes = _step_nodes(n_lap, max(1, int(per_step)))
     M = len(nodes) - 1
     if q0 is None:
         q0 = check_reachable(arm, circle, task.rows)
@@ -662,10 +660,12 @@ def track(
         b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
         return b * w
 
+    redundant = m < model.nv
+
     def f(c, qk):
         x, R, J6 = ee(qk, has_ang)
         J = J6[rows] * w[:, None] if has_ang else J6[rows]
-        return solve(J, rhs(x, R, c), solve.posture(qk))
+        return solve(J, rhs(x, R, c), solve.posture(qk) if redundant else None)
 
     def step(j, q):
         """(q after step j of a lap, dq at its start)."""
@@ -676,7 +676,7 @@ def track(
         k4 = f(cn[j + 1], advance(q, h * k3))
         return advance(q, (h / 6) * (k1 + k4 + 2 * (k2 + k3))), k1
 
-    if m < model.nv:
+    if redundant:
         # A redundant arm's null-space posture settles over unrecorded laps (until a lap
         # changes q by less than _PERIODIC_TOL, at most _WARMUP_LAPS), so the recorded laps
         # are periodic and the net mechanical work over them vanishes.

@@ -288,3 +288,32 @@ def test_batched_rates_do_not_depend_on_the_chunk_size(arm, q0, dense, monkeypat
     chunked = track(arm, BENCH, q0=q0)
     for field in ("q", "dq", "ddq", "damped"):
         np.testing.assert_array_equal(getattr(chunked, field), getattr(dense, field))
+
+
+@pytest.mark.parametrize(("period", "rate"), [(1.0, 8000.0), (8.0, 2500.0)])
+def test_step_rule_keeps_other_circles_at_the_default_level(arm, period, rate):
+    # RK4's error goes as (H / period)^4 x period^2 (measured): period / 2000 steps on fast
+    # circles (0.5 ms here, 4 samples), 2 ms on slow ones (5 samples) stay at or below the
+    # default circle's 1.5e-11 m
+    c = Circle(center=(0.8, 0.0, 0.0), period=period, rate=rate, laps=1)
+    tr = track(arm, c)
+    assert samples_per_step(arm, c) == (4 if period == 1.0 else 5)
+    err = np.linalg.norm(fk_eq21(tr.q) - tr.x_ref, axis=1).max()
+    assert err < 1.6e-11
+    np.testing.assert_allclose(tr.q, ik_closed_form(tr.x_ref), rtol=0, atol=1e-10)
+
+
+def test_warm_started_newton_finds_the_closed_form_ik(arm):
+    # the reachability check's fast path: from the previous point's solution, Gauss-Newton
+    # lands on the same branch as the closed form, inside the limits; a point outside the
+    # reach gives None (the caller then runs the bounded least squares)
+    c = Circle()
+    x = c.reference(np.arange(24) * c.period / 24)[0]
+    bounds = tj._limits(arm)[2]
+    q = ik_closed_form(x[0])[0]
+    for k in range(1, 24):
+        dist, q = tj._newton(arm, x[k], q, [0, 1, 2], bounds)
+        assert dist < 1e-12
+        # acos of the closed form near the stretched elbow: ~1e-15 rad; 1e-10 as above
+        np.testing.assert_allclose(q, ik_closed_form(x[k])[0], rtol=0, atol=1e-10)
+    assert tj._newton(arm, np.array([3.0, 0.0, 0.0]), q, [0, 1, 2], bounds) is None
