@@ -126,10 +126,7 @@ def _diagonal_pattern(D: np.ndarray) -> np.ndarray | None:
     if not (nz.sum(axis=0) == 1).all() or not (nz.sum(axis=1) == 1).all():
         return None
     cols = np.argmax(nz, axis=1)
-    mask = np.ones((n, m), bool)
-    mask[np.arange(n), cols] = False
-    flat = D.reshape(N, n * m)
-    if np.any(flat[:, np.flatnonzero(mask.ravel())]):
+    if any(np.any(D[:, i, j]) for i in range(n) for j in range(m) if j != cols[i]):
         return None
     return cols
 
@@ -155,9 +152,18 @@ def actuator_forces(D: np.ndarray, tau: np.ndarray) -> np.ndarray:
 
 
 def rod_velocities(D: np.ndarray, dq: np.ndarray) -> np.ndarray:
-    """Rod velocities v = D dq [m/s] (eq. 14), v > 0 is extension; shape (N, n)."""
+    """Rod velocities v = D dq [m/s] (eq. 14), v > 0 is extension; shape (N, n).
+
+    Where D has one non-zero per row and column (see :func:`actuator_forces`) v_i = D_ij dq_j,
+    the sum without its zero terms.
+    """
     N, n, m = D.shape
     v = np.empty((n, N))
+    cols = _diagonal_pattern(D)
+    if cols is not None:
+        for i, j in enumerate(cols):
+            np.multiply(D[:, i, j], dq[:, j], out=v[i])
+        return v.T
     for i in range(n):
         acc = D[:, i, 0] * dq[:, 0]
         for j in range(1, m):

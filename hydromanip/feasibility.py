@@ -58,34 +58,35 @@ def feasibility(arm: Arm, q: np.ndarray, L: np.ndarray, hyd: Hydraulics) -> tupl
         samples. Units: rad for joints, m for strokes, Pa for pressures.
     """
     p_s, p_t = arm.circuit.supply_pressure, arm.circuit.tank_pressure
-    joint_lo, joint_hi = q - arm.lower, arm.upper - q
-    stroke_lo = L - arm.closed_length
-    stroke_hi = arm.closed_length + arm.stroke - L
     cyl = arm.is_cylinder
-    stroke_lo, stroke_hi = stroke_lo[:, cyl], stroke_hi[:, cyl]
-    joints_ok = (joint_lo >= 0).all(axis=1) & (joint_hi >= 0).all(axis=1)
-    strokes_ok = (stroke_lo >= 0).all(axis=1) & (stroke_hi >= 0).all(axis=1)
+    lengths = L[:, cyl]
+    lo_L, hi_L = arm.closed_length[cyl], (arm.closed_length + arm.stroke)[cyl]
+    # Per sample by comparisons (x - lo >= 0 exactly when x >= lo), and each margin from the
+    # extreme sample (rounding is monotonic: min(x - lo) = min(x) - lo exactly); the same
+    # numbers as forming every difference, without the temporaries.
+    joints_ok = ((q >= arm.lower) & (q <= arm.upper)).all(axis=1)
+    strokes_ok = ((lengths >= lo_L) & (lengths <= hi_L)).all(axis=1)
     pressures_ok = hyd.pressure_ok.all(axis=1)
     feasible = joints_ok & strokes_ok & pressures_ok
     names = [a.joint for a in arm.actuators]
 
-    def margins(lo, hi, labels, ok):
+    def margins(x, lo, hi, labels, ok, pair=None):
+        low, high = x.min(axis=0), x.max(axis=0)
+        if pair is not None:
+            low, high = np.minimum(low, pair.min(axis=0)), np.maximum(high, pair.max(axis=0))
         return {
             "feasible": bool(ok.all()),
-            "violating_samples": int((~ok).sum()),
-            "margin_lower": dict(zip(labels, lo.min(axis=0).tolist(), strict=True)),
-            "margin_upper": dict(zip(labels, hi.min(axis=0).tolist(), strict=True)),
+            "violating_samples": int(ok.size - np.count_nonzero(ok)),
+            "margin_lower": dict(zip(labels, (low - lo).tolist(), strict=True)),
+            "margin_upper": dict(zip(labels, (hi - high).tolist(), strict=True)),
         }
 
-    p_lo = np.minimum(hyd.pA, hyd.pB) - p_t
-    p_hi = p_s - np.maximum(hyd.pA, hyd.pB)
+    cylinders = [n for n, c in zip(names, cyl, strict=True) if c]
     report = {
         "feasible": bool(feasible.all()),
-        "infeasible_samples": int((~feasible).sum()),
-        "joint_limits": margins(joint_lo, joint_hi, list(arm.robot.joint_names), joints_ok),
-        "strokes": margins(
-            stroke_lo, stroke_hi, [n for n, c in zip(names, cyl, strict=True) if c], strokes_ok
-        ),
-        "pressures": margins(p_lo, p_hi, names, pressures_ok),
+        "infeasible_samples": int(feasible.size - np.count_nonzero(feasible)),
+        "joint_limits": margins(q, arm.lower, arm.upper, list(arm.robot.joint_names), joints_ok),
+        "strokes": margins(lengths, lo_L, hi_L, cylinders, strokes_ok),
+        "pressures": margins(hyd.pA, p_t, p_s, names, pressures_ok, pair=hyd.pB),
     }
     return feasible, report

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .arm import Arm
+from .batch import chunks
 
 #: Relative slack on the pressure bounds, for round-off only [-].
 PRESSURE_RTOL = 1e-9
@@ -146,8 +147,8 @@ def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray, chunk: int = CHUNK) -> Hy
 def power_pressure(arm: Arm, hyd: Hydraulics, variant: str = "supply") -> np.ndarray:
     """P_p of eqs. 12-19 [Pa], shape (N, n): the supply pressure (default; then K_L dq is the
     signed pump power per actuator) or the computed inlet chamber pressure ("chamber")."""
-    if variant == "supply":
-        return np.full_like(hyd.p_in, arm.circuit.supply_pressure)
+    if variant == "supply":  # a read-only broadcast of the constant: no memory per sample
+        return np.broadcast_to(np.float64(arm.circuit.supply_pressure), hyd.p_in.shape)
     if variant == "chamber":
         return hyd.p_in
     from .errors import ConfigError
@@ -161,18 +162,20 @@ def power_maps(D: np.ndarray, hyd: Hydraulics, P_p: np.ndarray, v: np.ndarray):
     K_L = diag(P_p A_in) D and K = diag(A_in (P_p + K_b v^2)) D, shapes (N, n, n) [W s/rad].
     For the paper's arm D = diag(dL_i/dq_i), which gives DESIGN.md's diagonal forms.
     Evaluated per entry (the same products as the broadcast formulas); the arrays returned are
-    (N, n, n) views of (n, n, N) buffers.
+    (N, n, n) views of (n, n, N) buffers, filled chunk by chunk (the temporaries stay in cache).
     """
-    lin = P_p * hyd.A_in
-    nonlin = hyd.A_in * (P_p + hyd.K_b * v**2)
     N, n, m = D.shape
     K_L, K = np.zeros((n, m, N)), np.zeros((n, m, N))
-    for i in range(n):
-        for j in range(m):
-            if i != j and not np.any(D[:, i, j]):
-                continue  # an all-zero column of D: its products are the zeros already there
-            np.multiply(lin[:, i], D[:, i, j], out=K_L[i, j])
-            np.multiply(nonlin[:, i], D[:, i, j], out=K[i, j])
+    # an all-zero column of D: its products are the zeros already there
+    cols = [[j for j in range(m) if i == j or np.any(D[:, i, j])] for i in range(n)]
+    for sl in chunks(N, CHUNK):
+        for i in range(n):
+            A_in = hyd.A_in[sl, i]
+            lin = P_p[sl, i] * A_in
+            nonlin = A_in * (P_p[sl, i] + hyd.K_b[sl, i] * v[sl, i] ** 2)
+            for j in cols[i]:
+                np.multiply(lin, D[sl, i, j], out=K_L[i, j, sl])
+                np.multiply(nonlin, D[sl, i, j], out=K[i, j, sl])
     return K_L.transpose(2, 0, 1), K.transpose(2, 0, 1)
 
 

@@ -338,3 +338,40 @@ def test_forces_beyond_the_valve_range_are_flagged_infeasible(arm, v, p_t):
     np.testing.assert_array_equal(hyd.pressure_ok, [[True, True, True], [False, False, True]])
     # and the loss is nonnegative inside the range
     assert np.all((hyd.P_pump - hyd.P_mech)[0] >= 0)
+
+
+def test_feasibility_report_equals_its_definition_by_differences(arm):
+    """The margins are min over samples of (x - lower) and (upper - x), the flags x - lower >= 0
+    and upper - x >= 0 per sample (DESIGN.md's definition, formed difference by difference);
+    the function's comparisons and extreme-sample margins give exactly the same numbers."""
+    from hydromanip.feasibility import feasibility
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    lo, hi = arm.lower, arm.upper
+    q = rng.uniform(lo - 0.05, hi + 0.05, (n, 3))
+    L = arm.closed_length + rng.uniform(-0.01, 1.01, (n, 3)) * arm.stroke
+    F = rng.uniform(-9e3, 9e3, (n, 3))
+    hyd = hydraulics(arm, F, rng.normal(0, 0.1, (n, 3)))
+    feasible, report = feasibility(arm, q, L, hyd)
+    joint_lo, joint_hi = q - lo, hi - q
+    stroke_lo, stroke_hi = L - arm.closed_length, arm.closed_length + arm.stroke - L
+    p_t, p_s = arm.circuit.tank_pressure, arm.circuit.supply_pressure
+    p_lo, p_hi = np.minimum(hyd.pA, hyd.pB) - p_t, p_s - np.maximum(hyd.pA, hyd.pB)
+    ok = {
+        "joint_limits": (joint_lo >= 0).all(1) & (joint_hi >= 0).all(1),
+        "strokes": (stroke_lo >= 0).all(1) & (stroke_hi >= 0).all(1),
+        "pressures": hyd.pressure_ok.all(1),
+    }
+    assert 0 < ok["joint_limits"].sum() < n and 0 < ok["strokes"].sum() < n
+    np.testing.assert_array_equal(feasible, ok["joint_limits"] & ok["strokes"] & ok["pressures"])
+    for section, lo_m, hi_m in (
+        ("joint_limits", joint_lo, joint_hi),
+        ("strokes", stroke_lo, stroke_hi),
+        ("pressures", p_lo, p_hi),
+    ):
+        part = report[section]
+        assert part["violating_samples"] == int((~ok[section]).sum())
+        assert list(part["margin_lower"].values()) == lo_m.min(0).tolist()
+        assert list(part["margin_upper"].values()) == hi_m.min(0).tolist()
+    assert report["infeasible_samples"] == int((~feasible).sum())
