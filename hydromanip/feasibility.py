@@ -43,6 +43,19 @@ def stroke_joint_ranges(arm: Arm, q_ref: np.ndarray, samples: int = 2001) -> lis
     return out
 
 
+def _inside(x: np.ndarray, idx, lo=None, hi=None) -> np.ndarray:
+    """Per row of ``x`` (N, k): lo <= x <= hi in the columns ``idx`` (x itself if bool), column
+    by column (numpy's reductions along a short last axis cost ~10 ns per row)."""
+    ok = np.ones(len(x), dtype=bool)
+    for k, i in enumerate(idx):
+        if lo is None:
+            ok &= x[:, i]
+        else:
+            ok &= x[:, i] >= lo[k]
+            ok &= x[:, i] <= hi[k]
+    return ok
+
+
 def feasibility(arm: Arm, q: np.ndarray, L: np.ndarray, hyd: Hydraulics) -> tuple[np.ndarray, dict]:
     """Per-sample feasibility and the margins of each limit over the run.
 
@@ -58,22 +71,21 @@ def feasibility(arm: Arm, q: np.ndarray, L: np.ndarray, hyd: Hydraulics) -> tupl
         samples. Units: rad for joints, m for strokes, Pa for pressures.
     """
     p_s, p_t = arm.circuit.supply_pressure, arm.circuit.tank_pressure
-    cyl = arm.is_cylinder
-    lengths = L[:, cyl]
+    cyl, every = np.flatnonzero(arm.is_cylinder), range(arm.n)
     lo_L, hi_L = arm.closed_length[cyl], (arm.closed_length + arm.stroke)[cyl]
     # Per sample by comparisons (x - lo >= 0 exactly when x >= lo), and each margin from the
     # extreme sample (rounding is monotonic: min(x - lo) = min(x) - lo exactly); the same
     # numbers as forming every difference, without the temporaries.
-    joints_ok = ((q >= arm.lower) & (q <= arm.upper)).all(axis=1)
-    strokes_ok = ((lengths >= lo_L) & (lengths <= hi_L)).all(axis=1)
-    pressures_ok = hyd.pressure_ok.all(axis=1)
+    joints = range(q.shape[1])
+    joints_ok = _inside(q, joints, arm.lower, arm.upper)
+    strokes_ok = _inside(L, cyl, lo_L, hi_L)
+    pressures_ok = _inside(hyd.pressure_ok, every)
     feasible = joints_ok & strokes_ok & pressures_ok
     names = [a.joint for a in arm.actuators]
 
-    def margins(x, lo, hi, labels, ok, pair=None):
-        low, high = x.min(axis=0), x.max(axis=0)
-        if pair is not None:
-            low, high = np.minimum(low, pair.min(axis=0)), np.maximum(high, pair.max(axis=0))
+    def margins(xs, idx, lo, hi, labels, ok):
+        low = np.array([min(x[:, i].min() for x in xs) for i in idx])  # column by column,
+        high = np.array([max(x[:, i].max() for x in xs) for i in idx])  # as _inside
         return {
             "feasible": bool(ok.all()),
             "violating_samples": int(ok.size - np.count_nonzero(ok)),
@@ -81,12 +93,13 @@ def feasibility(arm: Arm, q: np.ndarray, L: np.ndarray, hyd: Hydraulics) -> tupl
             "margin_upper": dict(zip(labels, (hi - high).tolist(), strict=True)),
         }
 
-    cylinders = [n for n, c in zip(names, cyl, strict=True) if c]
     report = {
         "feasible": bool(feasible.all()),
         "infeasible_samples": int(feasible.size - np.count_nonzero(feasible)),
-        "joint_limits": margins(q, arm.lower, arm.upper, list(arm.robot.joint_names), joints_ok),
-        "strokes": margins(lengths, lo_L, hi_L, cylinders, strokes_ok),
-        "pressures": margins(hyd.pA, p_t, p_s, names, pressures_ok, pair=hyd.pB),
+        "joint_limits": margins(
+            [q], joints, arm.lower, arm.upper, list(arm.robot.joint_names), joints_ok
+        ),
+        "strokes": margins([L], cyl, lo_L, hi_L, [names[i] for i in cyl], strokes_ok),
+        "pressures": margins([hyd.pA, hyd.pB], every, p_t, p_s, names, pressures_ok),
     }
     return feasible, report
