@@ -193,7 +193,7 @@ class _RateSolver:
             lu, _, x, info = _gesv(J, b)
             # The last pivot of partial-pivoting LU against the first: a cheap estimate of
             # sigma_min / sigma_max (exact for triangular J, within a few x otherwise).
-            if info == 0 and abs(lu[-1, -1]) > _DAMP_BELOW * abs(lu[0, 0]):
+            if info == 0 and abs(lu.item(-1)) > _DAMP_BELOW * abs(lu.item(0)):
                 self.damped = False
                 return x
         U, s, Vt = np.linalg.svd(J, full_matrices=False)

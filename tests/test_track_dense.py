@@ -6,6 +6,7 @@ law against the per-sample one."""
 from __future__ import annotations
 
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -147,6 +148,9 @@ def test_step_rule():
     assert samples_per_step(arm3, Circle(rate=100)) == 1  # never longer than H_max...
     assert samples_per_step(arm3, Circle(period=1.0, rate=2500)) == 1  # period / 2000 = 0.5 ms
     assert samples_per_step(arm3, Circle(period=20.0, rate=2500)) == 5  # ... nor than 2 ms
+    # a continuous joint's q (cos, sin) is no plain vector: a step per sample
+    generic = SimpleNamespace(model=_generic_model())
+    assert samples_per_step(generic, BENCH) == 1
     # steps of whole samples, as equal as possible, none longer than the rule's
     for n_lap, per in [(10000, 5), (9999, 5), (7, 3), (5, 5), (4, 1)]:
         nodes = tj._step_nodes(n_lap, per)
