@@ -13,6 +13,7 @@ from scipy.optimize import least_squares
 
 from .arm import Arm
 from .errors import ConfigError, TrajectoryError
+from .kinematics import chain_of
 
 
 def _finite_vector(value, name: str) -> np.ndarray:
@@ -420,8 +421,6 @@ _MIN_STEPS_PER_LAP = 2000
 def _vector_space(arm: Arm) -> bool:
     """True if q is a plain vector: every joint 1-DOF revolute or prismatic (nq == nv and a
     joint type :mod:`hydromanip.batch` knows), so that q interpolates like a vector."""
-    from .kinematics import chain_of
-
     return arm.model.nq == arm.model.nv and chain_of(arm) is not None
 
 
@@ -631,10 +630,10 @@ def track(
     if q0 is None:
         q0 = check_reachable(arm, circle, task.rows)
     q = np.asarray(q0, float)
-    ee, solve = _EndEffector(arm), _RateSolver(arm, redundant=m < model.nv)
+    redundant = m < model.nv
+    ee, solve = _EndEffector(arm), _RateSolver(arm, redundant)
     R0 = ee(q)[1].copy()
-    # The reference at every sample and the one after the last; at the step ends and the
-    # step midpoints of a lap (the laps repeat it), once.
+    # The reference at every sample and the one after the last, once.
     full = circle.reference(np.arange(N + 1) / circle.rate)
     has_ang = len(ang_rows_list) > 0
 
@@ -643,7 +642,7 @@ def track(
         known before x."""
         return ref[1][:, pos_rows] + gain * ref[0][:, pos_rows]
 
-    # ... at the step ends and midpoints of a lap (the laps repeat it), once.
+    # ... and at the step ends and midpoints of a lap (the laps repeat it).
     cn = list(feed(circle.reference(nodes / circle.rate)))
     cm = list(feed(circle.reference((nodes[:-1] + nodes[1:]) / (2 * circle.rate))))
     H = (np.diff(nodes) / circle.rate).tolist()
@@ -659,8 +658,6 @@ def track(
         b[lin] = c - gain * x[pos_rows]
         b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
         return b * w
-
-    redundant = m < model.nv
 
     def f(c, qk):
         x, R, J6 = ee(qk, has_ang)
@@ -700,10 +697,8 @@ def track(
     vel_ref[:, lin], acc_ref[:, lin] = dx_ref[:, pos_rows], ddx_ref[:, pos_rows]
     c_ref = feed(full)
     per_sample = np.ones(N, dtype=bool)
-    from .kinematics import chain_of
-
     chain = chain_of(arm)
-    if chain is not None and m == model.nv and not has_ang:
+    if chain is not None and not redundant and not has_ang:
         pos = list(task.rows)
         per_sample = ~_rates_batch(
             arm, chain, Q, pos, gain, x_ref[:, pos], c_ref, vel_ref, acc_ref, dQ, ddQ, err
