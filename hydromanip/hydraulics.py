@@ -52,33 +52,52 @@ def chamber_pressures(F, direction, cap_area, annulus_area, p_s: float, p_t: flo
 
 @dataclass(frozen=True)
 class Hydraulics:
-    """Hydraulic state at every sample, shape (N, n) each.
+    """Hydraulic state at every sample, shape (N, n) each (the per-actuator constants (n,)).
 
     Attributes:
         direction: +1 extension, -1 retraction (see :func:`motion_direction`).
         pA: Cap-side pressure [Pa].
         pB: Rod-side pressure [Pa].
         Q: Inlet flow [m^3/s], >= 0 (A_A v into the cap side, A_B |v| into the rod side).
-        A_in: Inlet area for the current direction [m^2].
-        p_in: Inlet chamber pressure [Pa].
         P_mech: Mechanical power F v [W].
         P_hyd: Hydraulic power at the inlet p_in Q [W].
         P_pump: Pump power p_s Q [W] (constant-pressure supply).
-        K_b: Bernoulli coefficient for the inlet side [Pa s^2/m^2] (eqs. 8-11).
         pressure_ok: p_t <= pA, pB <= p_s (else saturation or cavitation).
+        cap_area, annulus_area: A_A and A_B of each actuator [m^2], shape (n,).
+        bernoulli_cap, bernoulli_rod: K_b of each actuator's cap and rod side [Pa s^2/m^2]
+            (eqs. 8-11), shape (n,).
+
+    The inlet quantities, selections by the direction, are computed when asked for (stored,
+    they would add 9 doubles per sample to write): ``A_in``, ``p_in`` and ``K_b``.
     """
 
     direction: np.ndarray
     pA: np.ndarray
     pB: np.ndarray
     Q: np.ndarray
-    A_in: np.ndarray
-    p_in: np.ndarray
     P_mech: np.ndarray
     P_hyd: np.ndarray
     P_pump: np.ndarray
-    K_b: np.ndarray
     pressure_ok: np.ndarray
+    cap_area: np.ndarray
+    annulus_area: np.ndarray
+    bernoulli_cap: np.ndarray
+    bernoulli_rod: np.ndarray
+
+    @property
+    def A_in(self) -> np.ndarray:
+        """Inlet area for the current direction [m^2]."""
+        return np.where(self.direction > 0, self.cap_area, self.annulus_area)
+
+    @property
+    def p_in(self) -> np.ndarray:
+        """Inlet chamber pressure [Pa]."""
+        return np.where(self.direction > 0, self.pA, self.pB)
+
+    @property
+    def K_b(self) -> np.ndarray:
+        """Bernoulli coefficient of the inlet side [Pa s^2/m^2] (eqs. 8-11)."""
+        return np.where(self.direction > 0, self.bernoulli_cap, self.bernoulli_rod)
 
     @property
     def valve_loss(self) -> np.ndarray:
@@ -88,7 +107,7 @@ class Hydraulics:
 
 #: Samples per chunk: the temporaries of one chunk stay in cache.
 CHUNK = 16384
-_FIELDS = ("pA", "pB", "Q", "A_in", "p_in", "P_mech", "P_hyd", "P_pump", "K_b")
+_FIELDS = ("pA", "pB", "Q", "P_mech", "P_hyd", "P_pump")
 
 
 def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray, chunk: int = CHUNK) -> Hydraulics:
@@ -131,15 +150,18 @@ def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray, chunk: int = CHUNK) -> Hy
             A_in = np.where(ext, A_A[i], A_B[i])
             Q = A_in * np.abs(vi)
             p_in = np.where(ext, pA, pB)
-            o = {"pA": pA, "pB": pB, "Q": Q, "A_in": A_in, "p_in": p_in}
+            o = {"pA": pA, "pB": pB, "Q": Q}
             o |= {"P_mech": f * vi, "P_hyd": p_in * Q, "P_pump": p_s * Q}
-            o["K_b"] = np.where(ext, kb_cap[i], kb_rod[i])
             for name, val in o.items():
                 out[name][i, sl] = val
             ok[i, sl] = (np.minimum(pA, pB) >= lo_ok) & (np.maximum(pA, pB) <= hi_ok)
     return Hydraulics(
         direction=direction,
         pressure_ok=ok.T,
+        cap_area=A_A,
+        annulus_area=A_B,
+        bernoulli_cap=np.asarray(kb_cap, float),
+        bernoulli_rod=np.asarray(kb_rod, float),
         **{name: arr.T for name, arr in out.items()},
     )
 
@@ -170,9 +192,11 @@ def power_maps(D: np.ndarray, hyd: Hydraulics, P_p: np.ndarray, v: np.ndarray):
     cols = [[j for j in range(m) if i == j or np.any(D[:, i, j])] for i in range(n)]
     for sl in chunks(N, CHUNK):
         for i in range(n):
-            A_in = hyd.A_in[sl, i]
+            ext = hyd.direction[sl, i] > 0
+            A_in = np.where(ext, hyd.cap_area[i], hyd.annulus_area[i])
+            K_b = np.where(ext, hyd.bernoulli_cap[i], hyd.bernoulli_rod[i])
             lin = P_p[sl, i] * A_in
-            nonlin = A_in * (P_p[sl, i] + hyd.K_b[sl, i] * v[sl, i] ** 2)
+            nonlin = A_in * (P_p[sl, i] + K_b * v[sl, i] ** 2)
             for j in cols[i]:
                 np.multiply(lin, D[sl, i, j], out=K_L[i, j, sl])
                 np.multiply(nonlin, D[sl, i, j], out=K[i, j, sl])

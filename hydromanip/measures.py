@@ -391,10 +391,19 @@ def measures_from_sorted(
     sort and, where no product can over- or underflow, without the logarithms. Equal to it
     within a few ulps."""
     _check_kind(kind)
+    return _from_sorted(s, (kind,), rtol, chunk)[0]
+
+
+def _from_sorted(
+    s: np.ndarray, kinds: tuple[str, ...], rtol: float | None, chunk: int
+) -> list[EllipsoidMeasures]:
+    """:func:`measures_from_sorted` of each of ``kinds``: condition, isotropy, eccentricity
+    and singular do not depend on the kind, so the results share those arrays."""
     N, k = s.shape
     if rtol is None:
         rtol = k * np.finfo(float).eps
-    out = {name: np.empty(N) for name in ("yoshikawa", "condition", "isotropy", "eccentricity")}
+    out = {name: np.empty(N) for name in ("condition", "isotropy", "eccentricity")}
+    volumes = [np.empty(N) for _ in kinds]
     singular = np.empty(N, dtype=bool)
     c = unit_ball_volume(k)
     bound = 10.0 ** (290 // k)  # a product of k factors within [1/bound, bound] is safe
@@ -417,16 +426,28 @@ def measures_from_sorted(
             prod = s1 * s[sl, 1] if k > 1 else s1.copy()
             for i in range(2, k):
                 prod *= s[sl, i]
-            vol = c * prod if kind == "velocity" else c / np.where(safe, prod, 1.0)
         unsafe = np.flatnonzero(~safe)
-        if len(unsafe):
-            vol[unsafe] = measures_from_singular_values(s[sl][unsafe], kind, rtol).yoshikawa
-        vol[sing] = 0.0 if kind == "velocity" else np.inf
-        out["yoshikawa"][sl] = vol
-    return EllipsoidMeasures(singular=singular, **out)
+        for kind, volume in zip(kinds, volumes, strict=True):
+            with np.errstate(over="ignore", under="ignore"):
+                vol = c * prod if kind == "velocity" else c / np.where(safe, prod, 1.0)
+            if len(unsafe):
+                vol[unsafe] = measures_from_singular_values(s[sl][unsafe], kind, rtol).yoshikawa
+            vol[sing] = 0.0 if kind == "velocity" else np.inf
+            volume[sl] = vol
+    return [EllipsoidMeasures(yoshikawa=v, singular=singular, **out) for v in volumes]
 
 
 def ellipsoid_measures_fast(s: np.ndarray, shape: tuple[int, int], kind: str = "velocity"):
     """:func:`ellipsoid_measures` from singular values ``s`` (N, k) sorted descending, e.g. from
     :func:`singular_values_fast`, of matrices of shape ``shape`` (m, n): the same rtol."""
     return measures_from_sorted(s, kind, max(shape) * np.finfo(float).eps)
+
+
+def velocity_and_force_measures_fast(
+    s: np.ndarray, shape: tuple[int, int]
+) -> tuple[EllipsoidMeasures, EllipsoidMeasures]:
+    """:func:`ellipsoid_measures_fast` of the velocity and the force ellipsoid of the same
+    matrices in one pass; they share the kind-free arrays (condition, isotropy, eccentricity:
+    the force ellipsoid's semi-axes are the reciprocals of the velocity ellipsoid's)."""
+    mve, mfe = _from_sorted(s, ("velocity", "force"), max(shape) * np.finfo(float).eps, CHUNK)
+    return mve, mfe

@@ -17,6 +17,7 @@ from .measures import (
     ellipsoid_measures,
     ellipsoid_measures_fast,
     singular_values_and_det,
+    velocity_and_force_measures_fast,
 )
 from .trajectory import Circle, JointTrajectory, Task, track
 
@@ -44,7 +45,6 @@ class Result:
         det_KL: Signed det K_L, (N,).
         feasible: Per-sample feasibility, (N,).
         feasibility: Margins report (see :func:`hydromanip.feasibility.feasibility`).
-        kb_ratio: K_b v^2 / P_p, (N, n).
         power_pressure: "supply" or "chamber" (the P_p variant).
     """
 
@@ -63,8 +63,13 @@ class Result:
     det_KL: np.ndarray
     feasible: np.ndarray
     feasibility: dict
-    kb_ratio: np.ndarray
     power_pressure: str
+
+    @property
+    def kb_ratio(self) -> np.ndarray:
+        """K_b v^2 / P_p, (N, n): how far the nonlinear power map is from the linear one."""
+        P_p = power_pressure(self.arm, self.hyd, self.power_pressure)
+        return bernoulli_ratio(self.hyd, P_p, self.v)
 
     def columns(self) -> dict[str, np.ndarray]:
         """The timeseries columns of DESIGN.md "Interfaces", in file order, SI units."""
@@ -123,9 +128,10 @@ def _measures(kin: KinematicsBatch, K_L: np.ndarray, K: np.ndarray, method: str,
     sJ, det_J = singular_values_and_det(kin.J) if sJ is None else sJ
     sKL, det_KL = singular_values_and_det(K_L)
     sK, _ = singular_values_and_det(K)
+    mve, mfe = velocity_and_force_measures_fast(sJ, kin.J.shape[1:])
     measures = {
-        "mve": ellipsoid_measures_fast(sJ, kin.J.shape[1:], "velocity"),
-        "mfe": ellipsoid_measures_fast(sJ, kin.J.shape[1:], "force"),
+        "mve": mve,
+        "mfe": mfe,
         "mpe": ellipsoid_measures_fast(sKL, K_L.shape[1:], "velocity"),
         "mpe_nl": ellipsoid_measures_fast(sK, K.shape[1:], "velocity"),
     }
@@ -182,7 +188,6 @@ def analyse_trajectory(
         det_KL=det_KL,
         feasible=feasible,
         feasibility=report,
-        kb_ratio=bernoulli_ratio(hyd, P_p, v),
         power_pressure=power_pressure_variant,
     )
 

@@ -276,7 +276,8 @@ def test_power_maps_equal_diagonal_closed_forms(result):
 
 
 def test_nonlinear_power_map_reduces_to_linear_without_bernoulli(result):
-    hyd = dataclasses.replace(result.hyd, K_b=np.zeros_like(result.hyd.K_b))
+    zero = np.zeros(result.arm.n)
+    hyd = dataclasses.replace(result.hyd, bernoulli_cap=zero, bernoulli_rod=zero)
     P_p = power_pressure(result.arm, hyd, "supply")
     K_L, K = power_maps(result.kin.D, hyd, P_p, result.v)
     np.testing.assert_array_equal(K, K_L)

@@ -332,3 +332,26 @@ def test_as_columns_uses_prefix_and_leaves_out_singular():
     cols = meas.as_columns("mve")
     assert list(cols) == ["mve_yoshikawa", "mve_condition", "mve_isotropy", "mve_eccentricity"]
     assert cols["mve_isotropy"] is meas.isotropy
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("shape", SHAPES)
+def test_velocity_and_force_measures_in_one_pass_equal_the_svd_path(family, shape):
+    """The one-pass pair equals :func:`ellipsoid_measures` of each kind (the SVD, logs for the
+    volumes) to 1e-12 relative, with singular flags exact; extreme scales (1e-200, 1e150)
+    take the logarithmic path for the unsafe products."""
+    from hydromanip.measures import velocity_and_force_measures_fast
+
+    rng = np.random.default_rng(11)
+    for scale in (1.0, 1e-200, 1e150):
+        M = _family(family, shape, rng, N=64) * scale
+        s = singular_values(M)
+        pair = _no_warnings(velocity_and_force_measures_fast, s, shape)
+        for kind, fast in zip(("velocity", "force"), pair, strict=True):
+            ref = ellipsoid_measures(M, kind)
+            np.testing.assert_array_equal(fast.singular, ref.singular)
+            for name in ("yoshikawa", "condition", "isotropy", "eccentricity"):
+                a, b = getattr(fast, name), getattr(ref, name)
+                np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
+                fin = np.isfinite(b)
+                np.testing.assert_allclose(a[fin], b[fin], rtol=1e-12, atol=0, err_msg=name)
