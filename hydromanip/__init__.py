@@ -1,60 +1,63 @@
 """hydromanip: power of fluid-driven robot arms along a task path, with MVE, MFE and MPE.
 
-Pure computation only: importing the package never imports matplotlib or meshcat.
+Pure computation only: importing the package never imports matplotlib or meshcat. The names
+below are loaded on first use (``hydromanip.Result`` imports :mod:`hydromanip.pipeline`, and
+with it Pinocchio and scipy, then), so that ``import hydromanip.cli`` or
+``import hydromanip.errors`` costs next to nothing.
 """
 
-from .actuators import ActuatorConfig, Circuit, Cylinder, Rotary, load_actuators, parse_actuators
-from .arm import Arm, build_arm
-from .errors import (
-    ConfigError,
-    FeasibilityError,
-    FrameNotFoundError,
-    HydromanipError,
-    InputError,
-    OutputError,
-    RobotError,
-    TrajectoryError,
-    ViewerError,
-)
-from .measures import EllipsoidMeasures, ellipsoid_axes, ellipsoid_measures, unit_ball_volume
-from .pipeline import Result, analyse_circle, analyse_trajectory
-from .robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, Robot, load_robot
-from .trajectory import Circle, JointTrajectory, Task, track
+from importlib import import_module
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "DEFAULT_ACTUATORS",
-    "DEFAULT_ROBOT",
-    "ActuatorConfig",
-    "Arm",
-    "Circle",
-    "Circuit",
-    "ConfigError",
-    "Cylinder",
-    "EllipsoidMeasures",
-    "FeasibilityError",
-    "FrameNotFoundError",
-    "HydromanipError",
-    "InputError",
-    "JointTrajectory",
-    "OutputError",
-    "Result",
-    "Robot",
-    "RobotError",
-    "Rotary",
-    "Task",
-    "TrajectoryError",
-    "ViewerError",
-    "__version__",
-    "analyse_circle",
-    "analyse_trajectory",
-    "build_arm",
-    "ellipsoid_axes",
-    "ellipsoid_measures",
-    "load_actuators",
-    "load_robot",
-    "parse_actuators",
-    "track",
-    "unit_ball_volume",
-]
+#: Every public name of the package and the submodule that defines it.
+_SOURCES = {
+    "ActuatorConfig": "actuators",
+    "Circuit": "actuators",
+    "Cylinder": "actuators",
+    "Rotary": "actuators",
+    "load_actuators": "actuators",
+    "parse_actuators": "actuators",
+    "Arm": "arm",
+    "build_arm": "arm",
+    "ConfigError": "errors",
+    "FeasibilityError": "errors",
+    "FrameNotFoundError": "errors",
+    "HydromanipError": "errors",
+    "InputError": "errors",
+    "OutputError": "errors",
+    "RobotError": "errors",
+    "TrajectoryError": "errors",
+    "ViewerError": "errors",
+    "EllipsoidMeasures": "measures",
+    "ellipsoid_axes": "measures",
+    "ellipsoid_measures": "measures",
+    "unit_ball_volume": "measures",
+    "Result": "pipeline",
+    "analyse_circle": "pipeline",
+    "analyse_trajectory": "pipeline",
+    "DEFAULT_ACTUATORS": "robot",
+    "DEFAULT_ROBOT": "robot",
+    "Robot": "robot",
+    "load_robot": "robot",
+    "Circle": "trajectory",
+    "JointTrajectory": "trajectory",
+    "Task": "trajectory",
+    "track": "trajectory",
+}
+
+__all__ = sorted([*_SOURCES, "__version__"])
+
+
+def __getattr__(name: str):
+    """Import the submodule that defines ``name`` on first use (PEP 562)."""
+    if name not in _SOURCES:
+        python_says = f"module {__name__!r} has no attribute {name!r}"  # as without __getattr__
+        raise AttributeError(python_says, name=name)
+    value = getattr(import_module(f".{_SOURCES[name]}", __name__), name)
+    globals()[name] = value  # the next lookup does not come here
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
