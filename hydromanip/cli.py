@@ -228,21 +228,16 @@ def _show(args: argparse.Namespace, out: Path, scene) -> int:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
-    MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
-    ellipsoids.html); see README.md."""
+def _analyse(args: argparse.Namespace):
+    """The ``run`` analysis of the options: (result, summary)."""
     from dataclasses import replace
 
     from ._checks import check_result
-    from .output import check_writable, result_set, write_json, write_timeseries
     from .pipeline import analyse_circle
     from .placement import default_radius, place_circle
-    from .plots import write_figures
-    from .summary import format_summary, summarise
+    from .summary import summarise
     from .trajectory import Circle, Task
 
-    check_writable(args.out)  # fail before the long computation, creating nothing
     arm, config = _load_arm(args)
     robot = arm.robot
     task = Task(args.task_axes, args.length_scale)
@@ -283,14 +278,33 @@ def run(args: argparse.Namespace) -> int:
         "length_scale_m": task.length_scale,
         "placement": placement.as_dict() if placement else None,
     }
-    summary = summarise(result, run_config)
+    return result, summarise(result, run_config)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
+    MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
+    ellipsoids.html); see README.md."""
+    from .output import check_writable, result_set, write_json, write_timeseries
+    from .plots import FigureWriter
+
+    check_writable(args.out)  # fail before the long computation, creating nothing
     out: Path = args.out
-    with result_set(out) as stage:  # all files or none: earlier results survive any failure
-        write_timeseries(stage / "timeseries.csv", result.columns())
-        write_json(stage / "summary.json", summary)
-        write_figures(result.columns(), stage / "figures", table2=summary["analysis"]["table2"])
-        scene = _scene(args, stage, result)
+    # Forked before the analysis imports Pinocchio and scipy: matplotlib loads there meanwhile,
+    # and the figures are drawn there while this process writes the other files.
+    with FigureWriter() as figures:
+        result, summary = _analyse(args)
+        table2 = summary["analysis"]["table2"]
+        with (
+            result_set(out) as stage,  # all files or none: earlier results survive any failure
+            figures.writing(result.columns(), stage / "figures", table2=table2),
+        ):
+            write_timeseries(stage / "timeseries.csv", result.columns())
+            write_json(stage / "summary.json", summary)
+            scene = _scene(args, stage, result)
     if not args.quiet:
+        from .summary import format_summary
+
         print(format_summary(summary))
         print(f"results written to {out}/")
     return _show(args, out, scene)

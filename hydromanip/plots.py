@@ -15,25 +15,34 @@ with no line left is dropped, and a figure with no panel left is not written.
 Normalised signals are divided by their maximum over the run, taken over the
 finite samples only; non-finite samples (e.g. an infinite condition number at a
 singular configuration) are not drawn.
+
+matplotlib is imported when the first figure is made, not with this module, so that
+:class:`FigureWriter` can fork a process that imports it while the caller computes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+import os
+import pickle
+import signal
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
-from .errors import InputError, OutputError, closest
+from .errors import HydromanipError, InputError, OutputError, closest
 from .output import atomic_path, make_dir
 
-__all__ = ["FIGURE_NAMES", "build_figure", "normalise_by_max", "write_figures"]
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = ["FIGURE_NAMES", "FigureWriter", "build_figure", "normalise_by_max", "write_figures"]
 
 FIGURE_NAMES: tuple[str, ...] = (
     "ee_path.png",
@@ -181,6 +190,9 @@ def _shade_infeasible(ax: Axes, t: np.ndarray, feasible: np.ndarray) -> None:
 
 def _new_figure(nrows: int, title: str) -> Figure:
     """Return an empty figure on an Agg canvas, sized for ``nrows`` rows of panels."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     height = 1.0 + _ROW_HEIGHT * nrows
     fig = Figure(figsize=(_WIDTH, height), dpi=_DPI)
     # Fixed margins (the right one holds the legends): a constrained layout costs more than
@@ -484,23 +496,248 @@ def write_figures(
         OutputError: ``out_dir`` or a file in it cannot be written.
     """
     out_dir = make_dir(out_dir)
-    cols = _Columns(ts)
-    written = []
-    for name, builder in _BUILDERS.items():
-        path = out_dir / name
-        fig = builder(cols, table2)
-        if fig is None:
-            try:
-                path.unlink(missing_ok=True)
-            except OSError as exc:
-                raise OutputError(
-                    f"cannot remove the stale figure {path}: {exc.strerror}; remove it by hand"
-                ) from exc
-            continue
+    done = _draw(_Columns(ts), table2, out_dir, _PROCESSES)
+    return [done[name] for name in FIGURE_NAMES if done[name] is not None]
+
+
+def _write_one(name: str, cols: _Columns, table2: Sequence[Mapping] | None, out_dir: Path):
+    """Write figure ``name`` into ``out_dir`` and return its path; if it cannot be drawn,
+    remove a stale file of that name and return None."""
+    path = out_dir / name
+    fig = _BUILDERS[name](cols, table2)
+    if fig is None:
         try:
-            with atomic_path(path) as tmp:
-                fig.savefig(tmp, format="png")
+            path.unlink(missing_ok=True)
+        except OSError as exc:
+            raise OutputError(
+                f"cannot remove the stale figure {path}: {exc.strerror}; remove it by hand"
+            ) from exc
+        return None
+    with atomic_path(path) as tmp:
+        # zlib level 1: a tenth of the time of the default level 6 for files ~10 % larger
+        fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
+    return path
+
+
+# --- drawing in forked processes ----------------------------------------------------------
+
+#: How many processes :func:`write_figures` draws in: 1, except in the process of a
+#: :class:`FigureWriter`, which sets it to the cores it may use (at most 2).
+_PROCESSES = 1
+
+#: The figures from the slowest to draw to the quickest (the default circle's): the processes
+#: of :func:`write_figures` take them in this order, each the next one not taken yet.
+_BY_COST = (
+    "cylinder_forces_pressures.png",
+    "measures.png",
+    "ee_path.png",
+    "power.png",
+    "power_determinants.png",
+    "correlation.png",
+    "joint_angles.png",
+)
+
+
+def _draw(cols: _Columns, table2, out_dir: Path, processes: int) -> dict[str, Path | None]:
+    """Every figure's path (None: not drawable), drawn here or, with ``processes`` > 1, here
+    and in a second process forked now (POSIX), the two taking the figures in turns."""
+    import multiprocessing as mp
+
+    if processes < 2 or "fork" not in mp.get_all_start_methods():
+        return {name: _write_one(name, cols, table2, out_dir) for name in FIGURE_NAMES}
+    ctx = mp.get_context("fork")
+    turn = ctx.Value("i", 0)
+    inbox, outbox = ctx.Pipe(duplex=False)
+    helper = ctx.Process(target=_help_draw, args=(outbox, cols, table2, out_dir, turn))
+    # No SIGTERM between the fork and the `try` that ends the helper: it would outlive us.
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    try:
+        with contextlib.suppress(OSError):  # cannot fork (no memory, no process slots): alone
+            helper.start()
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        outbox.close()
+        done = _take_turns(cols, table2, out_dir, turn)
+        if helper.pid is not None:
+            done |= _reply(inbox, helper, out_dir)
+            helper.join()
+        return done
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        inbox.close()
+        _end(helper)
+
+
+def _take_turns(cols: _Columns, table2, out_dir: Path, turn) -> dict[str, Path | None]:
+    """Draw the next figure of :data:`_BY_COST` that no process has taken, until none is left;
+    on an error, leave none for the others either."""
+    done = {}
+    while True:
+        with turn.get_lock():
+            k = turn.value
+            turn.value = k + 1
+        if k >= len(_BY_COST):
+            return done
+        try:
+            done[_BY_COST[k]] = _write_one(_BY_COST[k], cols, table2, out_dir)
+        except BaseException:
+            with turn.get_lock():
+                turn.value = len(_BY_COST)
+            raise
+
+
+def _help_draw(outbox, cols: _Columns, table2, out_dir: Path, turn) -> None:
+    """The second process of :func:`_draw`."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+    _answer(outbox, lambda: _take_turns(cols, table2, out_dir, turn))
+
+
+def _answer(outbox, work: Callable[[], Any]) -> None:
+    """Send ``("ok", work())``, or ``("error", exception)`` where a hydromanip error travels as
+    it is and any other as a RuntimeError holding its traceback."""
+    try:
+        reply = ("ok", work())
+    except Exception as exc:
+        try:
+            portable = isinstance(exc, HydromanipError) and pickle.loads(pickle.dumps(exc))
+        except Exception:
+            portable = None
+        reply = ("error", portable or RuntimeError("".join(traceback.format_exception(exc))))
+    with contextlib.suppress(OSError):  # the caller has gone: nobody to tell
+        outbox.send(reply)
+
+
+def _reply(inbox, process, out_dir: Path):
+    """The value ``process`` (drawing into ``out_dir``) sent with :func:`_answer`; its error is
+    raised here, and so is an OutputError if it ended without a word (e.g. killed)."""
+    try:
+        status, value = inbox.recv()
+    except EOFError:
+        process.join()
+        code = process.exitcode
+        how = f"signal {-code}" if code is not None and code < 0 else f"status {code}"
+        raise OutputError(
+            f"cannot write {out_dir}: the process drawing the figures ended with {how}; free "
+            "space or choose another --out directory",
+            path=str(out_dir),
+        ) from None
+    if status == "error":
+        raise value
+    return value
+
+
+def _end(process) -> None:
+    """Stop ``process`` if it still runs (SIGTERM) and reap it (if it was started)."""
+    if process.pid is None:
+        return
+    if process.is_alive():
+        process.terminate()
+    process.join()
+
+
+def _exit_on_sigterm(signum, frame) -> None:
+    """End the processes this one started, then this one, at once (no unwinding: a half-written
+    figure is left in the staging directory, which its owner removes)."""
+    import multiprocessing as mp
+
+    for child in mp.active_children():
+        _end(child)
+    os._exit(128 + signum)
+
+
+def _serve(inbox, outbox, theirs, processes: int) -> None:
+    """The process of a :class:`FigureWriter`: import matplotlib, then draw the job it gets."""
+    for conn in theirs:  # the caller's ends: without them, a caller gone is seen as EOF
+        conn.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the caller's, who then ends us
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    global _PROCESSES
+    _PROCESSES = processes
+    try:
+        _new_figure(1, "")  # imports matplotlib
+        failed = None
+    except Exception as exc:
+        failed = exc
+    try:
+        ts, out_dir, table2 = inbox.recv()
+    except EOFError:
+        return
+
+    def work():
+        if failed is not None:
+            raise failed
+        return write_figures(ts, out_dir, table2=table2)
+
+    _answer(outbox, work)
+
+
+class FigureWriter:
+    """:func:`write_figures` in a forked process made before the timeseries exist.
+
+    Importing matplotlib and drawing cost more than the rest of a run. Made first, the
+    process imports matplotlib while the caller computes; :meth:`writing` then hands it the
+    timeseries, and it draws (with a second process forked then, on 2 or more cores) while the
+    caller writes its other files. Ctrl-C reaches the caller only; leaving the ``with`` block
+    ends the processes. Without fork (not POSIX) or with ``processes=0``, the figures are
+    drawn in the caller, when the :meth:`writing` block ends.
+
+    Args:
+        processes: How many processes draw (default: 2 with 2 or more cores, else 1).
+    """
+
+    def __init__(self, processes: int | None = None):
+        import multiprocessing as mp
+
+        if processes is None:
+            processes = min(2, os.cpu_count() or 1)
+        self._process = None
+        if processes < 1 or "fork" not in mp.get_all_start_methods():
+            return
+        ctx = mp.get_context("fork")
+        self._inbox, outbox = ctx.Pipe(duplex=False)
+        inbox, self._outbox = ctx.Pipe(duplex=False)
+        process = ctx.Process(
+            target=_serve, args=(inbox, outbox, (self._inbox, self._outbox), processes)
+        )
+        try:
+            process.start()
+        except OSError:  # cannot fork (no memory, no process slots): draw in the caller
+            self._inbox.close()
+            self._outbox.close()
+        else:
+            self._process = process
+        inbox.close()
+        outbox.close()
+
+    @contextlib.contextmanager
+    def writing(
+        self, ts: Mapping[str, np.ndarray], out_dir: Path, *, table2=None
+    ) -> Iterator[None]:
+        """Write the figures of ``ts`` into ``out_dir`` (as :func:`write_figures`) while the
+        block runs; when it ends, they are written, or the first error is raised. If the block
+        raises, the drawing is stopped (nothing is written afterwards) and the error goes on."""
+        if self._process is None:
+            yield
+            write_figures(ts, out_dir, table2=table2)
+            return
+        try:
+            with contextlib.suppress(OSError):  # the process has ended: _reply says how
+                self._outbox.send((dict(ts), Path(out_dir), table2))
+            yield
+            _reply(self._inbox, self._process, Path(out_dir))
+            self._process.join()
         finally:
-            fig.clear()
-        written.append(path)
-    return written
+            self.close()
+
+    def close(self) -> None:
+        """End the process (if it still runs) and reap it."""
+        if self._process is not None:
+            self._outbox.close()
+            self._inbox.close()
+            _end(self._process)
+            self._process = None
+
+    def __enter__(self) -> FigureWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

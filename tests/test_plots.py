@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import gc
+import multiprocessing
 import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import matplotlib.image
@@ -14,7 +17,8 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from hydromanip.errors import InputError
+from hydromanip import plots
+from hydromanip.errors import InputError, OutputError
 from hydromanip.plots import FIGURE_NAMES, build_figure, normalise_by_max, write_figures
 
 REPO = Path(__file__).resolve().parents[1]
@@ -270,3 +274,97 @@ def test_import_and_use_do_not_touch_pyplot(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "ok"
+
+
+# --- drawing in forked processes ---------------------------------------------------------------
+
+
+def pngs(directory: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def drawn_here(ts3, tmp_path_factory) -> dict[str, bytes]:
+    """The figures of ts3 drawn in this process, one after the other."""
+    out = tmp_path_factory.mktemp("here")
+    write_figures(ts3, out, table2=TABLE2)
+    return pngs(out)
+
+
+def test_two_processes_draw_the_same_files(ts3, drawn_here, tmp_path, monkeypatch):
+    monkeypatch.setattr(plots, "_PROCESSES", 2)
+    paths = write_figures(ts3, tmp_path, table2=TABLE2)
+    assert [p.name for p in paths] == list(FIGURE_NAMES)
+    assert pngs(tmp_path) == drawn_here  # byte for byte
+    assert multiprocessing.active_children() == []
+
+
+def test_turn_order_covers_every_figure_once():
+    assert sorted(plots._BY_COST) == sorted(FIGURE_NAMES)
+
+
+@pytest.mark.parametrize("processes", [0, 1, 2])
+def test_figure_writer_writes_what_write_figures_writes(processes, ts3, drawn_here, tmp_path):
+    with plots.FigureWriter(processes) as writer, writer.writing(ts3, tmp_path, table2=TABLE2):
+        pass
+    assert pngs(tmp_path) == drawn_here
+    assert multiprocessing.active_children() == []
+
+
+def test_figure_writer_raises_the_drawing_error_here(ts3, tmp_path):
+    bad = {**ts3, "q2": ts3["q2"][:-1]}
+    with (
+        pytest.raises(InputError, match="'q2'"),
+        plots.FigureWriter() as writer,
+        writer.writing(bad, tmp_path),
+    ):
+        pass
+    assert multiprocessing.active_children() == []
+
+
+def test_figure_writer_stops_drawing_when_the_block_raises(ts3, tmp_path):
+    out = tmp_path / "figures"
+    with (
+        pytest.raises(KeyboardInterrupt),
+        plots.FigureWriter() as writer,
+        writer.writing(ts3, out, table2=TABLE2),
+    ):
+        raise KeyboardInterrupt
+    assert multiprocessing.active_children() == []
+    before = sorted(out.rglob("*")) if out.exists() else []
+    time.sleep(1.0)
+    assert (sorted(out.rglob("*")) if out.exists() else []) == before
+
+
+def test_figure_writer_reports_a_killed_process_as_an_output_error(ts3, tmp_path):
+    with plots.FigureWriter() as writer:
+        os.kill(writer._process.pid, signal.SIGKILL)
+        with (
+            pytest.raises(OutputError, match="drawing the figures ended with signal 9"),
+            writer.writing(ts3, tmp_path),
+        ):
+            pass
+    assert multiprocessing.active_children() == []
+
+
+def test_figure_writer_process_ends_with_its_caller(tmp_path):
+    """A caller killed outright (no cleanup) leaves no figure process behind."""
+    code = (
+        "import os, hydromanip.plots as p; w = p.FigureWriter(); print(w._process.pid); os._exit(0)"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
+    )
+    pid = int(result.stdout)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and _alive(pid):
+        time.sleep(0.1)
+    assert not _alive(pid)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie does not count: it no longer runs)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
