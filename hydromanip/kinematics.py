@@ -3,7 +3,9 @@ actuator lengths and moment arms from the pin frames, all through Pinocchio."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -40,16 +42,29 @@ class KinematicsBatch:
         J: Task Jacobian (LOCAL_WORLD_ALIGNED rows picked by the task), shape (N, m, n).
         L: Actuator lengths [m] (rotary: joint angle [rad]), shape (N, n).
         D: Moment-arm matrix dL/dq [m/rad], shape (N, n, n); diagonal for the paper's arm.
-        base: Base-pin positions [m], shape (N, n, 3) (zeros for rotary actuators).
-        rod: Rod-pin positions [m], shape (N, n, 3).
+        pins: Returns ``(base, rod)``, the pin positions; see :attr:`base` and :attr:`rod`.
     """
 
     x: np.ndarray
     J: np.ndarray
     L: np.ndarray
     D: np.ndarray
-    base: np.ndarray
-    rod: np.ndarray
+    pins: Callable[[], tuple[np.ndarray, np.ndarray]] = field(repr=False, compare=False)
+
+    @cached_property
+    def _pins(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.pins()
+
+    @property
+    def base(self) -> np.ndarray:
+        """Base-pin positions [m], shape (N, n, 3) (zeros for rotary actuators); evaluated
+        when first asked for (only the 3D view needs them: 18 doubles per sample)."""
+        return self._pins[0]
+
+    @property
+    def rod(self) -> np.ndarray:
+        """Rod-pin positions [m], shape (N, n, 3) (zeros for rotary actuators)."""
+        return self._pins[1]
 
 
 #: Samples per chunk of the batch evaluator: the working set stays in cache.
@@ -146,20 +161,25 @@ def evaluate_chunk(arm: Arm, chain, qT: np.ndarray, rows=(0, 1, 2)) -> dict:
 
 def _evaluate_batch(arm: Arm, chain, q: np.ndarray, rows, chunk: int) -> KinematicsBatch:
     """Chunks of :func:`evaluate_chunk` written into structure-of-arrays buffers (batch last,
-    contiguous); the returned arrays are transposed views of them with the usual shapes."""
+    contiguous); the returned arrays are transposed views of them with the usual shapes. The
+    pin positions are evaluated again, and kept, only when asked for."""
+    out = _batch_fields(arm, chain, q, rows, chunk, ("x", "J", "L", "D"))
+    return KinematicsBatch(
+        **out,
+        pins=lambda: tuple(_batch_fields(arm, chain, q, rows, chunk, ("base", "rod")).values()),
+    )
+
+
+def _batch_fields(arm: Arm, chain, q: np.ndarray, rows, chunk: int, names) -> dict:
+    """The fields ``names`` of :class:`KinematicsBatch` by :func:`evaluate_chunk`."""
     from .batch import chunks, tune_malloc
 
     tune_malloc()
-    model = arm.model
-    N, n, nv = len(q), arm.n, model.nv
+    N, n, nv = len(q), arm.n, arm.model.nv
+    shapes = {"x": (3,), "J": (len(rows), nv), "L": (n,), "D": (n, nv), "base": (n, 3)}
     # zero-filled buffers (fresh pages from the OS): entries that are 0 by the model's
     # structure (e.g. the off-diagonal moment arms of the paper's arm) are never written
-    X = np.zeros((3, N))
-    Jb = np.zeros((len(rows), nv, N))
-    Lb = np.zeros((n, N))
-    Db = np.zeros((n, nv, N))
-    Bb = np.zeros((n, 3, N))
-    Rb = np.zeros((n, 3, N))
+    buffers = {name: np.zeros((*shapes.get(name, (n, 3)), N)) for name in names}
 
     def put(buf, val, sl):
         if not (isinstance(val, float) and val == 0.0):
@@ -167,27 +187,13 @@ def _evaluate_batch(arm: Arm, chain, q: np.ndarray, rows, chunk: int) -> Kinemat
 
     for sl in chunks(N, chunk):
         k = evaluate_chunk(arm, chain, np.ascontiguousarray(q[sl].T), rows)
-        for a in range(3):
-            put(X[a], k["x"][a], sl)
-        for r, row in enumerate(k["J"]):
-            for c, val in enumerate(row):
-                put(Jb[r, c], val, sl)
-        for i in range(n):
-            put(Lb[i], k["L"][i], sl)
-            for c, val in enumerate(k["D"][i]):
-                put(Db[i, c], val, sl)
-            if k["base"][i] is not None:
-                for a in range(3):
-                    put(Bb[i, a], k["base"][i][a], sl)
-                    put(Rb[i, a], k["rod"][i][a], sl)
-    return KinematicsBatch(
-        x=X.T,
-        J=Jb.transpose(2, 0, 1),
-        L=Lb.T,
-        D=Db.transpose(2, 0, 1),
-        base=Bb.transpose(2, 0, 1),
-        rod=Rb.transpose(2, 0, 1),
-    )
+        for name, buf in buffers.items():
+            for i, entry in enumerate(k[name]):
+                if entry is None:  # a rotary actuator has no pins
+                    continue
+                for j, val in enumerate(entry if isinstance(entry, list) else [entry]):
+                    put(buf[i, j] if isinstance(entry, list) else buf[i], val, sl)
+    return {name: np.moveaxis(buf, -1, 0) for name, buf in buffers.items()}
 
 
 def _evaluate_loop(arm: Arm, q: np.ndarray, rows=(0, 1, 2)) -> KinematicsBatch:
@@ -227,7 +233,8 @@ def _evaluate_loop(arm: Arm, q: np.ndarray, rows=(0, 1, 2)) -> KinematicsBatch:
         qi = np.array([model.joints[model.getJointId(arm.actuators[i].joint)].idx_q for i in rot])
         out["L"][:, rot] = q[:, qi]
         out["D"][:, rot, arm.joint_v[rot]] = 1.0
-    return KinematicsBatch(**out)
+    base, rod = out.pop("base"), out.pop("rod")
+    return KinematicsBatch(**out, pins=lambda: (base, rod))
 
 
 def ee_bias_acceleration(arm: Arm, q: np.ndarray, dq: np.ndarray, rows=(0, 1, 2)) -> np.ndarray:
