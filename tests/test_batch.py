@@ -121,7 +121,8 @@ def test_chain_equals_pinocchio_on_every_joint_type():
     qs = np.array(
         [pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq)) for _ in range(50)]
     )
-    qs[:, 5:7] = np.array([[np.cos(a), np.sin(a)] for a in rng.uniform(-3, 3, 50)])
+    iq = model.joints[model.getJointId("j4")].idx_q  # the continuous joint's (cos, sin)
+    qs[:, iq : iq + 2] = np.array([[np.cos(a), np.sin(a)] for a in rng.uniform(-3, 3, 50)])
     poses = chain.poses(np.ascontiguousarray(qs.T))
     frames = [model.getFrameId(f"f{k}") for k in range(7)]
     for s, q in enumerate(qs):
