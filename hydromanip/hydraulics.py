@@ -147,14 +147,13 @@ def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray, chunk: int = CHUNK) -> Hy
             pB_ret = p_s - (pA_ret - p_t) / r2[i]
             pA = np.where(ext, pA_ext, pA_ret)
             pB = np.where(ext, pB_ext, pB_ret)
-            A_in = np.where(ext, A_A[i], A_B[i])
-            Q = A_in * np.abs(vi)
-            p_in = np.where(ext, pA, pB)
-            o = {"pA": pA, "pB": pB, "Q": Q}
-            o |= {"P_mech": f * vi, "P_hyd": p_in * Q, "P_pump": p_s * Q}
-            for name, val in o.items():
-                out[name][i, sl] = val
-            ok[i, sl] = (np.minimum(pA, pB) >= lo_ok) & (np.maximum(pA, pB) <= hi_ok)
+            o = {name: out[name][i, sl] for name in _FIELDS}  # the products go straight there
+            o["pA"][:], o["pB"][:] = pA, pB
+            Q = np.multiply(np.where(ext, A_A[i], A_B[i]), np.abs(vi), out=o["Q"])
+            np.multiply(f, vi, out=o["P_mech"])
+            np.multiply(np.where(ext, pA, pB), Q, out=o["P_hyd"])
+            np.multiply(p_s, Q, out=o["P_pump"])
+            np.logical_and(np.minimum(pA, pB) >= lo_ok, np.maximum(pA, pB) <= hi_ok, out=ok[i, sl])
     return Hydraulics(
         direction=direction,
         pressure_ok=ok.T,
