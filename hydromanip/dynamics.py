@@ -7,6 +7,7 @@ import os
 import numpy as np
 import pinocchio as pin
 
+from ._background import start
 from .arm import Arm
 
 #: Samples per call of Pinocchio's batch RNEA (bounds the temporary copies).
@@ -90,30 +91,15 @@ def start_joint_torques(arm: Arm, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
     measures of J) runs meanwhile on the other cores. Below PARALLEL_FROM samples, or on one
     core, it runs at once in the caller's thread.
     """
-    threads = default_threads()
-    if len(q) < PARALLEL_FROM or threads < 2:
-        tau = joint_torques(arm, q, dq, ddq)
-        return lambda: tau
-    import threading
+    inline = in_caller(len(q))
+    threads = 1 if inline else default_threads() - 1
+    return start(lambda: joint_torques(arm, q, dq, ddq, threads=threads), inline, "hydromanip-rnea")
 
-    box: dict = {}
 
-    def work():
-        try:
-            box["tau"] = joint_torques(arm, q, dq, ddq, threads=threads - 1)
-        except BaseException as exc:  # re-raised in the caller's thread
-            box["error"] = exc
-
-    thread = threading.Thread(target=work, name="hydromanip-rnea", daemon=True)
-    thread.start()
-
-    def result() -> np.ndarray:
-        thread.join()
-        if "error" in box:
-            raise box["error"]
-        return box["tau"]
-
-    return result
+def in_caller(n: int) -> bool:
+    """True if work on ``n`` samples should run in the caller's thread: below PARALLEL_FROM
+    samples (a thread costs more to start than it saves) or on one core."""
+    return n < PARALLEL_FROM or default_threads() < 2
 
 
 def _diagonal_pattern(D: np.ndarray) -> np.ndarray | None:

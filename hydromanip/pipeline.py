@@ -7,8 +7,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ._background import start
 from .arm import Arm
-from .dynamics import actuator_forces, joint_torques, rod_velocities, start_joint_torques
+from .dynamics import (
+    actuator_forces,
+    in_caller,
+    joint_torques,
+    rod_velocities,
+    start_joint_torques,
+)
 from .feasibility import feasibility
 from .hydraulics import Hydraulics, bernoulli_ratio, hydraulics, power_maps, power_pressure
 from .kinematics import KinematicsBatch, evaluate
@@ -113,31 +120,32 @@ def _det(M: np.ndarray) -> np.ndarray:
     return np.sqrt(np.abs(np.linalg.det(M @ np.swapaxes(M, 1, 2))))
 
 
-def _measures(kin: KinematicsBatch, K_L: np.ndarray, K: np.ndarray, method: str, sJ=None):
-    """The four ellipsoids' measures and det J, det K_L: by the SVD and numpy's det ("loop",
-    the reference) or by :func:`hydromanip.measures.singular_values_and_det` (closed forms
-    where exact, the SVD elsewhere; equal to ~1e-13 relative)."""
-    if method == "loop":
-        measures = {
-            "mve": ellipsoid_measures(kin.J, "velocity"),
-            "mfe": ellipsoid_measures(kin.J, "force"),
-            "mpe": ellipsoid_measures(K_L, "velocity"),
-            "mpe_nl": ellipsoid_measures(K, "velocity"),
-        }
-        return measures, _det(kin.J), np.linalg.det(K_L)
-    sJ, det_J = singular_values_and_det(kin.J) if sJ is None else sJ
+def _reference_measures(kin: KinematicsBatch, K_L: np.ndarray, K: np.ndarray) -> tuple:
+    """The four ellipsoids' measures, det J and det K_L by the SVD and numpy's det (the
+    straightforward reference of method "loop")."""
+    measures = {
+        "mve": ellipsoid_measures(kin.J, "velocity"),
+        "mfe": ellipsoid_measures(kin.J, "force"),
+        "mpe": ellipsoid_measures(K_L, "velocity"),
+        "mpe_nl": ellipsoid_measures(K, "velocity"),
+    }
+    return measures, _det(kin.J), np.linalg.det(K_L)
+
+
+def _jacobian_measures(J: np.ndarray) -> tuple:
+    """(MVE, MFE, det J) by :func:`hydromanip.measures.singular_values_and_det` (closed forms
+    where exact, the SVD elsewhere; equal to the reference to ~1e-13 relative)."""
+    sJ, det_J = singular_values_and_det(J)
+    mve, mfe = velocity_and_force_measures_fast(sJ, J.shape[1:])
+    return mve, mfe, _det(J) if det_J is None else det_J
+
+
+def _power_measures(K_L: np.ndarray, K: np.ndarray) -> tuple:
+    """(MPE, nonlinear MPE, det K_L), as :func:`_jacobian_measures`."""
     sKL, det_KL = singular_values_and_det(K_L)
     sK, _ = singular_values_and_det(K)
-    mve, mfe = velocity_and_force_measures_fast(sJ, kin.J.shape[1:])
-    measures = {
-        "mve": mve,
-        "mfe": mfe,
-        "mpe": ellipsoid_measures_fast(sKL, K_L.shape[1:], "velocity"),
-        "mpe_nl": ellipsoid_measures_fast(sK, K.shape[1:], "velocity"),
-    }
-    if det_J is None:
-        det_J = _det(kin.J)
-    return measures, det_J, det_KL
+    mpe = ellipsoid_measures_fast(sKL, K_L.shape[1:], "velocity")
+    return mpe, ellipsoid_measures_fast(sK, K.shape[1:], "velocity"), det_KL
 
 
 def analyse_trajectory(
@@ -152,26 +160,34 @@ def analyse_trajectory(
     ``method`` "loop" is the straightforward reference (a Pinocchio call per sample for the
     kinematics and the dynamics, the SVD for every measure); "auto" evaluates all samples at
     once (:mod:`hydromanip.batch`, Pinocchio's rneaInParallel, closed-form measures where
-    exact) and agrees with it to ~1e-13 relative (``tests/test_batch.py``).
+    exact) and agrees with it to ~1e-13 relative (``tests/test_batch.py``). From
+    PARALLEL_FROM samples on, the RNEA and then the measures of J run in background threads
+    while the caller's thread does the rest (compiled loops that free the GIL).
     """
-    if method != "loop":  # the RNEA runs on the other cores meanwhile (it frees the GIL)
-        pending_tau = start_joint_torques(arm, traj.q, traj.dq, traj.ddq)
-    kin = evaluate(arm, traj.q, traj.task.rows, method=method)
+    q, dq, ddq = traj.q, traj.dq, traj.ddq
+    if method != "loop":
+        pending_tau = start_joint_torques(arm, q, dq, ddq)
+    kin = evaluate(arm, q, traj.task.rows, method=method)
     weights = traj.task.weights
     if method == "loop" or not np.all(weights == 1.0):
         kin = replace(kin, J=kin.J * weights[:, None])
     if method == "loop":
-        tau = joint_torques(arm, traj.q, traj.dq, traj.ddq, method=method)
+        tau = joint_torques(arm, q, dq, ddq, method=method)
     else:
-        sJ = singular_values_and_det(kin.J)
+        pending_J = start(lambda: _jacobian_measures(kin.J), in_caller(len(q)), "hydromanip-J")
         tau = pending_tau()
     F = actuator_forces(kin.D, tau)
-    v = rod_velocities(kin.D, traj.dq)
+    v = rod_velocities(kin.D, dq)
     hyd = hydraulics(arm, F, v)
     P_p = power_pressure(arm, hyd, power_pressure_variant)
     K_L, K = power_maps(kin.D, hyd, P_p, v)
-    measures, det_J, det_KL = _measures(kin, K_L, K, method, None if method == "loop" else sJ)
-    feasible, report = feasibility(arm, traj.q, kin.L, hyd)
+    feasible, report = feasibility(arm, q, kin.L, hyd)
+    if method == "loop":
+        measures, det_J, det_KL = _reference_measures(kin, K_L, K)
+    else:
+        mpe, mpe_nl, det_KL = _power_measures(K_L, K)
+        mve, mfe, det_J = pending_J()
+        measures = {"mve": mve, "mfe": mfe, "mpe": mpe, "mpe_nl": mpe_nl}
     return Result(
         arm=arm,
         circle=circle,

@@ -122,7 +122,9 @@ def fast_stages(arm, circle, traj, repeats: int, analysis_max: int) -> dict:
         return K_L, K
 
     out["hydraulics"], (K_L, K) = timed(hyd, repeats)
-    out["measures"], _ = timed(lambda: pipeline._measures(kin, K_L, K, "auto"), repeats)
+    out["measures"], _ = timed(
+        lambda: (pipeline._jacobian_measures(kin.J), pipeline._power_measures(K_L, K)), repeats
+    )
     out["whole"], result = timed(lambda: pipeline.analyse_trajectory(arm, circle, traj), repeats)
     cols = result.columns()
     m = min(len(q), analysis_max)
