@@ -294,12 +294,12 @@ def run(args: argparse.Namespace) -> int:
     # and the figures are drawn there while this process writes the other files.
     with FigureWriter() as figures:
         result, summary = _analyse(args)
-        table2 = summary["analysis"]["table2"]
+        columns, table2 = result.columns(), summary["analysis"]["table2"]
         with (
             result_set(out) as stage,  # all files or none: earlier results survive any failure
-            figures.writing(result.columns(), stage / "figures", table2=table2),
+            figures.writing(columns, stage / "figures", table2=table2),
         ):
-            write_timeseries(stage / "timeseries.csv", result.columns())
+            write_timeseries(stage / "timeseries.csv", columns)
             write_json(stage / "summary.json", summary)
             scene = _scene(args, stage, result)
     if not args.quiet:

@@ -27,6 +27,7 @@ import math
 import os
 import pickle
 import signal
+import threading
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -689,7 +690,7 @@ class FigureWriter:
 
         if processes is None:
             processes = min(2, os.cpu_count() or 1)
-        self._process = None
+        self._process = self._sender = None
         if processes < 1 or "fork" not in mp.get_all_start_methods():
             return
         ctx = mp.get_context("fork")
@@ -719,21 +720,32 @@ class FigureWriter:
             yield
             write_figures(ts, out_dir, table2=table2)
             return
+        # Sent by a thread: if the process is still importing matplotlib, the pipe fills and
+        # waits for it, and this process goes on with its own files meanwhile.
+        self._sender = threading.Thread(
+            target=self._send, args=((dict(ts), Path(out_dir), table2),), daemon=True
+        )
         try:
-            with contextlib.suppress(OSError):  # the process has ended: _reply says how
-                self._outbox.send((dict(ts), Path(out_dir), table2))
+            self._sender.start()
             yield
+            self._sender.join()
             _reply(self._inbox, self._process, Path(out_dir))
             self._process.join()
         finally:
             self.close()
 
+    def _send(self, job) -> None:
+        with contextlib.suppress(OSError):  # the process has ended: _reply says how
+            self._outbox.send(job)
+
     def close(self) -> None:
         """End the process (if it still runs) and reap it."""
         if self._process is not None:
+            _end(self._process)  # first: a send still under way then fails (broken pipe)
+            if self._sender is not None:
+                self._sender.join()
             self._outbox.close()
             self._inbox.close()
-            _end(self._process)
             self._process = None
 
     def __enter__(self) -> FigureWriter:

@@ -243,3 +243,50 @@ def test_bad_option_value_exits_2_with_one_line_and_no_output(tmp_path, argv, na
     assert name in proc.stderr
     assert proc.stdout == ""
     assert not out.exists()
+
+
+QUICK = ["--laps", "1", "--rate", "50", "--no-viewer"]
+#: Ctrl-C (SIGINT to the whole process group, as a terminal sends it) once the figures are
+#: being drawn in their processes and summary.json is written.
+CTRL_C_WHILE_DRAWING = """
+import os, signal, sys, time
+import hydromanip.output as output
+write_json = output.write_json
+def write_json_then_ctrl_c(*args, **kwargs):
+    write_json(*args, **kwargs)
+    os.killpg(0, signal.SIGINT)
+    time.sleep(30)
+output.write_json = write_json_then_ctrl_c
+from hydromanip.cli import run_circle_main
+sys.exit(run_circle_main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_while_the_figures_are_drawn_exits_130_and_leaves_no_process(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CTRL_C_WHILE_DRAWING, *QUICK, "--quiet", "--out", str(out)],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal gives
+    )
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert stderr == "run_circle.py: interrupted; earlier results are unchanged\n"
+    assert stdout == ""
+    assert not out.exists() and list(tmp_path.iterdir()) == []  # no staging folder either
+    group = [
+        p.name
+        for p in Path("/proc").iterdir()
+        if p.name.isdigit() and _process_group(p) == proc.pid
+    ]
+    assert group == []  # the figure processes ended with it, none left as a zombie
+
+
+def _process_group(proc_dir: Path) -> int | None:
+    try:
+        return int(proc_dir.joinpath("stat").read_text().rsplit(") ", 1)[1].split()[2])
+    except (OSError, IndexError, ValueError):
+        return None

@@ -322,7 +322,7 @@ def test_figure_writer_raises_the_drawing_error_here(ts3, tmp_path):
     assert multiprocessing.active_children() == []
 
 
-def test_figure_writer_stops_drawing_when_the_block_raises(ts3, tmp_path):
+def test_figure_writer_stops_drawing_when_the_block_raises(ts3, tmp_path, capfd):
     out = tmp_path / "figures"
     with (
         pytest.raises(KeyboardInterrupt),
@@ -334,6 +334,7 @@ def test_figure_writer_stops_drawing_when_the_block_raises(ts3, tmp_path):
     before = sorted(out.rglob("*")) if out.exists() else []
     time.sleep(1.0)
     assert (sorted(out.rglob("*")) if out.exists() else []) == before
+    assert capfd.readouterr().err == ""  # the send cut short, the processes ended: all quiet
 
 
 def test_figure_writer_reports_a_killed_process_as_an_output_error(ts3, tmp_path):
