@@ -515,7 +515,7 @@ def _write_one(name: str, cols: _Columns, table2: Sequence[Mapping] | None, out_
             ) from exc
         return None
     with atomic_path(path) as tmp:
-        # zlib level 1: a tenth of the time of the default level 6 for files ~10 % larger
+        # zlib level 1: ~0.1 s less than the default level 6 over the figures, files ~10 % larger
         fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
     return path
 
