@@ -370,7 +370,13 @@ def tune_malloc(threshold: int = 64 << 20) -> None:
     glibc serves blocks of >= 128 KiB by mmap and gives them back on free, and trims the heap
     top eagerly, so every temporary array of a chunk page-faults anew: the batch evaluators run
     ~1.7x slower. Raising M_MMAP_THRESHOLD and M_TRIM_THRESHOLD to ``threshold`` bytes keeps
-    up to that much freed memory for reuse. Set HYDROMANIP_NO_MALLOPT=1 to leave malloc alone.
+    up to that much freed memory for reuse.
+
+    numpy asks the kernel to back arrays of >= 4 MB with transparent huge pages; where the
+    kernel compacts memory to find them at the first write (THP defrag "madvise", as on this
+    project's 2-core CI VM) fresh arrays are written at ~0.4 GB/s instead of ~1.6 GB/s, which
+    at 10^6 samples costs ~0.3 us per sample of the analysis. That advice is turned off too,
+    unless NUMPY_MADVISE_HUGEPAGE is set. Set HYDROMANIP_NO_MALLOPT=1 to leave both alone.
     """
     global _malloc_tuned
     if _malloc_tuned:
@@ -389,3 +395,7 @@ def tune_malloc(threshold: int = 64 << 20) -> None:
         libc.mallopt(m_trim_threshold, 2 * threshold)
     except (OSError, AttributeError):  # not glibc: nothing to tune
         pass
+    core = getattr(np, "_core", None) or np.core  # numpy 2 or 1
+    set_hugepage = getattr(core.multiarray, "_set_madvise_hugepage", None)
+    if set_hugepage is not None and "NUMPY_MADVISE_HUGEPAGE" not in os.environ:
+        set_hugepage(False)

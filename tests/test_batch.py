@@ -354,3 +354,30 @@ def test_background_rnea_of_a_long_trajectory_equals_the_loop(arm):
     tau = joint_torques(arm, traj.q, traj.dq, traj.ddq, method="loop")
     np.testing.assert_array_equal(fast.tau, tau)
     assert_same(fast.F, actuator_forces(evaluate(arm, traj.q, method="loop").D, tau), "F")
+
+
+@pytest.mark.parametrize(
+    ("env", "expected"),
+    [({}, False), ({"NUMPY_MADVISE_HUGEPAGE": "1"}, True), ({"HYDROMANIP_NO_MALLOPT": "1"}, True)],
+)
+def test_tune_malloc_turns_numpys_hugepage_advice_off_unless_told_otherwise(env, expected):
+    """In a fresh process (the tuning is once per process): numpy's madvise(HUGEPAGE) is off
+    after tune_malloc, unless the user set NUMPY_MADVISE_HUGEPAGE or HYDROMANIP_NO_MALLOPT."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np; from hydromanip.batch import tune_malloc; tune_malloc(); "
+        "core = getattr(np, '_core', None) or np.core; "
+        "print(core.multiarray._get_madvise_hugepage())"
+    )
+    clean = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("NUMPY_MADVISE_HUGEPAGE", "HYDROMANIP_NO_MALLOPT")
+    }
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=clean | env, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == str(expected)
