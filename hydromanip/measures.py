@@ -15,10 +15,10 @@ returns NaN or lets numpy emit a floating-point warning.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.special
 
 from .errors import InputError
 
@@ -39,7 +39,7 @@ def unit_ball_volume(n: int) -> float:
     """
     if n < 0:
         raise InputError(f"unit ball dimension must be >= 0, got {n}")
-    return float(np.pi ** (n / 2) / scipy.special.gamma(n / 2 + 1))
+    return math.pi ** (n / 2) / math.gamma(n / 2 + 1)
 
 
 @dataclass(frozen=True)
