@@ -7,7 +7,6 @@ import os
 import numpy as np
 import pinocchio as pin
 
-from ._background import start
 from .arm import Arm
 
 #: Samples per call of Pinocchio's batch RNEA (bounds the temporary copies).
@@ -81,25 +80,6 @@ def joint_torques(
         pin.rneaInParallel(threads, pool, *args, out)
         tau[:, sl] = out
     return tau.T
-
-
-def start_joint_torques(arm: Arm, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray):
-    """:func:`joint_torques` (batch) started in a background thread; returns a function that
-    waits for it and returns tau (or raises its exception).
-
-    Pinocchio's rneaInParallel releases the GIL, so the caller's numpy work (kinematics,
-    measures of J) runs meanwhile on the other cores. Below PARALLEL_FROM samples, or on one
-    core, it runs at once in the caller's thread.
-    """
-    inline = in_caller(len(q))
-    threads = 1 if inline else default_threads() - 1
-    return start(lambda: joint_torques(arm, q, dq, ddq, threads=threads), inline, "hydromanip-rnea")
-
-
-def in_caller(n: int) -> bool:
-    """True if work on ``n`` samples should run in the caller's thread: below PARALLEL_FROM
-    samples (a thread costs more to start than it saves) or on one core."""
-    return n < PARALLEL_FROM or default_threads() < 2
 
 
 def _diagonal_pattern(D: np.ndarray) -> np.ndarray | None:

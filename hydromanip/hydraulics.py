@@ -169,7 +169,7 @@ def power_pressure(arm: Arm, hyd: Hydraulics, variant: str = "supply") -> np.nda
     """P_p of eqs. 12-19 [Pa], shape (N, n): the supply pressure (default; then K_L dq is the
     signed pump power per actuator) or the computed inlet chamber pressure ("chamber")."""
     if variant == "supply":  # a read-only broadcast of the constant: no memory per sample
-        return np.broadcast_to(np.float64(arm.circuit.supply_pressure), hyd.p_in.shape)
+        return np.broadcast_to(np.float64(arm.circuit.supply_pressure), hyd.pA.shape)
     if variant == "chamber":
         return hyd.p_in
     from .errors import ConfigError

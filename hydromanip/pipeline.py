@@ -7,14 +7,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ._background import start
 from .arm import Arm
 from .dynamics import (
     actuator_forces,
-    in_caller,
     joint_torques,
     rod_velocities,
-    start_joint_torques,
 )
 from .feasibility import feasibility
 from .hydraulics import Hydraulics, bernoulli_ratio, hydraulics, power_maps, power_pressure
@@ -160,22 +157,16 @@ def analyse_trajectory(
     ``method`` "loop" is the straightforward reference (a Pinocchio call per sample for the
     kinematics and the dynamics, the SVD for every measure); "auto" evaluates all samples at
     once (:mod:`hydromanip.batch`, Pinocchio's rneaInParallel, closed-form measures where
-    exact) and agrees with it to ~1e-13 relative (``tests/test_batch.py``). From
-    PARALLEL_FROM samples on, the RNEA and then the measures of J run in background threads
-    while the caller's thread does the rest (compiled loops that free the GIL).
+    exact) and agrees with it to ~1e-13 relative (``tests/test_batch.py``). The stages run
+    one after the other, the RNEA on all cores from PARALLEL_FROM samples on: numpy work
+    beside it in another thread ran ~3x slower on the 2-core CI VM, and the whole ~30% slower.
     """
     q, dq, ddq = traj.q, traj.dq, traj.ddq
-    if method != "loop":
-        pending_tau = start_joint_torques(arm, q, dq, ddq)
     kin = evaluate(arm, q, traj.task.rows, method=method)
     weights = traj.task.weights
     if method == "loop" or not np.all(weights == 1.0):
         kin = replace(kin, J=kin.J * weights[:, None])
-    if method == "loop":
-        tau = joint_torques(arm, q, dq, ddq, method=method)
-    else:
-        pending_J = start(lambda: _jacobian_measures(kin.J), in_caller(len(q)), "hydromanip-J")
-        tau = pending_tau()
+    tau = joint_torques(arm, q, dq, ddq, method=method)
     F = actuator_forces(kin.D, tau)
     v = rod_velocities(kin.D, dq)
     hyd = hydraulics(arm, F, v)
@@ -185,8 +176,8 @@ def analyse_trajectory(
     if method == "loop":
         measures, det_J, det_KL = _reference_measures(kin, K_L, K)
     else:
+        mve, mfe, det_J = _jacobian_measures(kin.J)
         mpe, mpe_nl, det_KL = _power_measures(K_L, K)
-        mve, mfe, det_J = pending_J()
         measures = {"mve": mve, "mfe": mfe, "mpe": mpe, "mpe_nl": mpe_nl}
     return Result(
         arm=arm,

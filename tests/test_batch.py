@@ -333,8 +333,8 @@ def test_payload_and_chunking_leave_the_fast_pipeline_equal(arm):
     )
 
 
-def test_background_rnea_of_a_long_trajectory_equals_the_loop(arm):
-    """From PARALLEL_FROM samples on the RNEA runs in a background thread."""
+def test_multithreaded_rnea_of_a_long_trajectory_equals_the_loop(arm):
+    """From PARALLEL_FROM samples on the RNEA runs on all cores: bit-identical."""
     from hydromanip.dynamics import PARALLEL_FROM
 
     circle = Circle(laps=1, rate=250.0)
