@@ -356,10 +356,12 @@ def singular_values_and_det(
     diagonal = m == n and _is_diagonal(arr)
     for sl in _chunks(N, chunk):
         sub = arr[sl]
-        if not np.isfinite(sub).all():
+        d = [sub[:, i, i] for i in range(n)] if diagonal else None
+        # the off-diagonal zeros of a diagonal batch are finite: only its diagonal is checked
+        finite = all(np.isfinite(x).all() for x in d) if diagonal else np.isfinite(sub).all()
+        if not finite:
             _as_batch(M)  # raises InputError naming the first bad sample
         if diagonal:
-            d = [sub[:, i, i] for i in range(n)]
             S[:, sl] = _sort_desc([np.abs(x) for x in d])
             prod = d[0]
             with np.errstate(over="ignore", under="ignore"):  # inf or 0, as numpy's det
