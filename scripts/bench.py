@@ -290,7 +290,7 @@ def main(argv=None) -> int:
     # trajectory generation: track() of one lap at the rate giving track-max samples
     n_track = int(args.track_max)
     circle_t = Circle(laps=1, rate=n_track / base_circle.period)
-    t_track, lap = timed(lambda: track(arm, circle_t), max(1, min(args.repeats, 3)))
+    t_track, lap = timed(lambda: track(arm, circle_t), args.repeats)
     track_rate = n_track / t_track
     print(
         f"trajectory (track, RK4 IK): {n_track} samples in {t_track:.3f} s, "
