@@ -364,13 +364,16 @@ def chunks(n: int, size: int):
 _malloc_tuned = False
 
 
-def tune_malloc(threshold: int = 64 << 20) -> None:
-    """Keep freed numpy temporaries in the heap (glibc only; once per process).
+def tune_malloc(threshold: int = 1 << 30) -> None:
+    """Keep freed numpy arrays in the heap for reuse (glibc only; once per process).
 
     glibc serves blocks of >= 128 KiB by mmap and gives them back on free, and trims the heap
-    top eagerly, so every temporary array of a chunk page-faults anew: the batch evaluators run
-    ~1.7x slower. Raising M_MMAP_THRESHOLD and M_TRIM_THRESHOLD to ``threshold`` bytes keeps
-    up to that much freed memory for reuse.
+    top eagerly, so every temporary array of a chunk, and every result array of the next
+    analysis, page-faults anew (fresh memory is written at ~1.6 GB/s on the CI VM, memory in
+    use at ~7 GB/s): the batch evaluators ran ~1.7x slower, and repeated analyses of 10^6
+    samples ~20 % slower. M_MMAP_THRESHOLD is raised to ``threshold`` bytes and
+    M_TRIM_THRESHOLD to twice that (at most 2 GiB - 1): up to that much freed memory stays
+    with the process for the next arrays.
 
     numpy asks the kernel to back arrays of >= 4 MB with transparent huge pages; where the
     kernel compacts memory to find them at the first write (THP defrag "madvise", as on this
@@ -392,7 +395,7 @@ def tune_malloc(threshold: int = 64 << 20) -> None:
         libc = ctypes.CDLL("libc.so.6")
         m_trim_threshold, m_mmap_threshold = -1, -3
         libc.mallopt(m_mmap_threshold, threshold)
-        libc.mallopt(m_trim_threshold, 2 * threshold)
+        libc.mallopt(m_trim_threshold, min(2 * threshold, 2**31 - 1))  # a C int
     except (OSError, AttributeError):  # not glibc: nothing to tune
         pass
     core = getattr(np, "_core", None) or np.core  # numpy 2 or 1
