@@ -531,8 +531,8 @@ def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800
             fontsize=8,
         )
         path = out_dir / f"map_{name}.png"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png")
+        with atomic_path(path) as tmp:  # zlib level 1, as plots.py: faster, files ~10 % larger
+            fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
         paths.append(path)
     return paths
 
