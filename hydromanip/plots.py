@@ -645,7 +645,7 @@ def _exit_on_sigterm(signum, frame) -> None:
     os._exit(128 + signum)
 
 
-def _serve(inbox, outbox, theirs, processes: int) -> None:
+def _serve(inbox, outbox, theirs, processes: int, draw: Callable) -> None:
     """The process of a :class:`FigureWriter`: import matplotlib, then draw the job it gets."""
     for conn in theirs:  # the caller's ends: without them, a caller gone is seen as EOF
         conn.close()
@@ -659,20 +659,20 @@ def _serve(inbox, outbox, theirs, processes: int) -> None:
     except Exception as exc:
         failed = exc
     try:
-        ts, out_dir, table2 = inbox.recv()
+        data, out_dir, kwargs = inbox.recv()
     except EOFError:
         return
 
     def work():
         if failed is not None:
             raise failed
-        return write_figures(ts, out_dir, table2=table2)
+        return draw(data, out_dir, **kwargs)
 
     _answer(outbox, work)
 
 
 class FigureWriter:
-    """:func:`write_figures` in a forked process made before the timeseries exist.
+    """:func:`write_figures` (or ``draw``) in a forked process made before its data exist.
 
     Importing matplotlib and drawing cost more than the rest of a run. Made first, the
     process imports matplotlib while the caller computes; :meth:`writing` then hands it the
@@ -683,13 +683,18 @@ class FigureWriter:
 
     Args:
         processes: How many processes draw (default: 2 with 2 or more cores, else 1).
+        draw: ``draw(data, out_dir, **kwargs)`` writes the figures of ``data`` and returns
+            their paths; default :func:`write_figures` (the run's timeseries). Others (e.g.
+            the workspace map's) draw in the one process.
     """
 
-    def __init__(self, processes: int | None = None):
+    def __init__(self, processes: int | None = None, draw: Callable | None = None):
         import multiprocessing as mp
 
         if processes is None:
             processes = min(2, os.cpu_count() or 1)
+        self._draw = draw or write_figures
+        self.written: list[Path] | None = None  #: the paths drawn, once writing() has ended
         self._process = self._sender = None
         if processes < 1 or "fork" not in mp.get_all_start_methods():
             return
@@ -697,7 +702,8 @@ class FigureWriter:
         self._inbox, outbox = ctx.Pipe(duplex=False)
         inbox, self._outbox = ctx.Pipe(duplex=False)
         process = ctx.Process(
-            target=_serve, args=(inbox, outbox, (self._inbox, self._outbox), processes)
+            target=_serve,
+            args=(inbox, outbox, (self._inbox, self._outbox), processes, self._draw),
         )
         try:
             process.start()
@@ -710,26 +716,26 @@ class FigureWriter:
         outbox.close()
 
     @contextlib.contextmanager
-    def writing(
-        self, ts: Mapping[str, np.ndarray], out_dir: Path, *, table2=None
-    ) -> Iterator[None]:
-        """Write the figures of ``ts`` into ``out_dir`` (as :func:`write_figures`) while the
-        block runs; when it ends, they are written, or the first error is raised. If the block
-        raises, the drawing is stopped (nothing is written afterwards) and the error goes on."""
+    def writing(self, data, out_dir: Path, **kwargs) -> Iterator[None]:
+        """Write the figures of ``data`` into ``out_dir`` (``draw(data, out_dir, **kwargs)``,
+        e.g. :func:`write_figures` of a timeseries with ``table2``) while the block runs; when
+        it ends, they are written (their paths in :attr:`written`), or the first error is
+        raised. If the block raises, the drawing is stopped (nothing is written afterwards)
+        and the error goes on."""
         if self._process is None:
             yield
-            write_figures(ts, out_dir, table2=table2)
+            self.written = self._draw(data, out_dir, **kwargs)
             return
         # Sent by a thread: if the process is still importing matplotlib, the pipe fills and
         # waits for it, and this process goes on with its own files meanwhile.
         self._sender = threading.Thread(
-            target=self._send, args=((dict(ts), Path(out_dir), table2),), daemon=True
+            target=self._send, args=((data, Path(out_dir), kwargs),), daemon=True
         )
         try:
             self._sender.start()
             yield
             self._sender.join()
-            _reply(self._inbox, self._process, Path(out_dir))
+            self.written = _reply(self._inbox, self._process, Path(out_dir))
             self._process.join()
         finally:
             self.close()

@@ -543,19 +543,24 @@ def map_command(args) -> int:
 
     from .cli import _load_arm
     from .output import check_writable, write_json
+    from .plots import FigureWriter
 
     check_writable(args.out)
     if not (0 <= args.near_singular <= 1):
         raise ConfigError(f"--near-singular must be in [0, 1], got {args.near_singular}")
-    arm, _ = _load_arm(args)
-    t0 = time.perf_counter()
-    wmap = workspace_map(
-        arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
-    )
-    t1 = time.perf_counter()
-    out = Path(args.out)
-    write_npz(wmap, out / "map.npz")
-    figures = write_figures(wmap, out)
+    # Forked first: matplotlib imports there while the map is computed, and the heatmaps are
+    # drawn there while this process writes map.npz.
+    with FigureWriter(processes=1, draw=write_figures) as drawing:
+        arm, _ = _load_arm(args)
+        t0 = time.perf_counter()
+        wmap = workspace_map(
+            arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
+        )
+        t1 = time.perf_counter()
+        out = Path(args.out)
+        with drawing.writing(wmap, out):
+            write_npz(wmap, out / "map.npz")
+        figures = drawing.written
     t2 = time.perf_counter()
     wmap.info["seconds"] = {"compute": round(t1 - t0, 3), "write": round(t2 - t1, 3)}
     write_json(out / "map.json", summary(wmap))

@@ -369,3 +369,32 @@ def _alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
     except (FileNotFoundError, IndexError):
         return False
+
+
+def _draw_numbers(data, out_dir, *, fail=False):
+    """A drawing function for FigureWriter: one text file per number, or an OutputError."""
+    if fail:
+        raise OutputError(f"cannot write {out_dir}: test; choose another --out directory")
+    paths = []
+    for k, x in enumerate(data):
+        path = Path(out_dir) / f"{k}.txt"
+        path.write_text(repr(x))
+        paths.append(path)
+    return paths
+
+
+@pytest.mark.parametrize("processes", [0, 1])
+def test_figure_writer_runs_any_drawing_function_and_keeps_its_paths(processes, tmp_path):
+    """The workspace map's heatmaps go through the same writer with their own function."""
+    with plots.FigureWriter(processes, draw=_draw_numbers) as writer:
+        with writer.writing([1.5, 2.5], tmp_path):
+            pass
+        assert writer.written == [tmp_path / "0.txt", tmp_path / "1.txt"]
+    assert (tmp_path / "1.txt").read_text() == "2.5"
+    with (
+        pytest.raises(OutputError, match="test; choose another"),
+        plots.FigureWriter(processes, draw=_draw_numbers) as writer,
+        writer.writing([1.0], tmp_path, fail=True),
+    ):
+        pass
+    assert multiprocessing.active_children() == []
