@@ -371,7 +371,7 @@ def tune_malloc(threshold: int = 1 << 30) -> None:
     top eagerly, so every temporary array of a chunk, and every result array of the next
     analysis, page-faults anew (fresh memory is written at ~1.6 GB/s on the CI VM, memory in
     use at ~7 GB/s): the batch evaluators ran ~1.7x slower, and repeated analyses of 10^6
-    samples ~20 % slower. M_MMAP_THRESHOLD is raised to ``threshold`` bytes and
+    samples 5-10 % slower. M_MMAP_THRESHOLD is raised to ``threshold`` bytes and
     M_TRIM_THRESHOLD to twice that (at most 2 GiB - 1): up to that much freed memory stays
     with the process for the next arrays.
 

@@ -163,10 +163,13 @@ def _evaluate_batch(arm: Arm, chain, q: np.ndarray, rows, chunk: int) -> Kinemat
     """Chunks of :func:`evaluate_chunk` written into structure-of-arrays buffers (batch last,
     contiguous); the returned arrays are transposed views of them with the usual shapes. The
     pin positions are evaluated again, and kept, only when asked for."""
-    out = _batch_fields(arm, chain, q, rows, chunk, ("x", "J", "L", "D"))
+
+    def pins() -> tuple[np.ndarray, np.ndarray]:
+        out = _batch_fields(arm, chain, q, rows, chunk, ("base", "rod"))
+        return out["base"], out["rod"]
+
     return KinematicsBatch(
-        **out,
-        pins=lambda: tuple(_batch_fields(arm, chain, q, rows, chunk, ("base", "rod")).values()),
+        **_batch_fields(arm, chain, q, rows, chunk, ("x", "J", "L", "D")), pins=pins
     )
 
 
@@ -177,8 +180,8 @@ def _batch_fields(arm: Arm, chain, q: np.ndarray, rows, chunk: int, names) -> di
     tune_malloc()
     N, n, nv = len(q), arm.n, arm.model.nv
     shapes = {"x": (3,), "J": (len(rows), nv), "L": (n,), "D": (n, nv), "base": (n, 3)}
-    # zero-filled buffers (fresh pages from the OS): entries that are 0 by the model's
-    # structure (e.g. the off-diagonal moment arms of the paper's arm) are never written
+    # zero-filled buffers: entries that are 0 by the model's structure (e.g. the off-diagonal
+    # moment arms of the paper's arm) are never written here
     buffers = {name: np.zeros((*shapes.get(name, (n, 3)), N)) for name in names}
 
     def put(buf, val, sl):
@@ -188,11 +191,12 @@ def _batch_fields(arm: Arm, chain, q: np.ndarray, rows, chunk: int, names) -> di
     for sl in chunks(N, chunk):
         k = evaluate_chunk(arm, chain, np.ascontiguousarray(q[sl].T), rows)
         for name, buf in buffers.items():
-            for i, entry in enumerate(k[name]):
-                if entry is None:  # a rotary actuator has no pins
-                    continue
-                for j, val in enumerate(entry if isinstance(entry, list) else [entry]):
-                    put(buf[i, j] if isinstance(entry, list) else buf[i], val, sl)
+            for i, entry in enumerate(k[name]):  # a Value, or a row of Values
+                if isinstance(entry, list):
+                    for j, val in enumerate(entry):
+                        put(buf[i, j], val, sl)
+                elif entry is not None:  # None: a rotary actuator has no pins
+                    put(buf[i], entry, sl)
     return {name: np.moveaxis(buf, -1, 0) for name, buf in buffers.items()}
 
 

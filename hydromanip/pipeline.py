@@ -8,11 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .arm import Arm
-from .dynamics import (
-    actuator_forces,
-    joint_torques,
-    rod_velocities,
-)
+from .dynamics import actuator_forces, joint_torques, rod_velocities
 from .feasibility import feasibility
 from .hydraulics import Hydraulics, bernoulli_ratio, hydraulics, power_maps, power_pressure
 from .kinematics import KinematicsBatch, evaluate
@@ -158,8 +154,9 @@ def analyse_trajectory(
     kinematics and the dynamics, the SVD for every measure); "auto" evaluates all samples at
     once (:mod:`hydromanip.batch`, Pinocchio's rneaInParallel, closed-form measures where
     exact) and agrees with it to ~1e-13 relative (``tests/test_batch.py``). The stages run
-    one after the other, the RNEA on all cores from PARALLEL_FROM samples on: numpy work
-    beside it in another thread ran ~3x slower on the 2-core CI VM, and the whole ~30% slower.
+    one after the other, the RNEA on all cores from PARALLEL_FROM samples on: rneaInParallel
+    holds the GIL, so numpy work beside it in another thread only waited (the whole ran ~30 %
+    slower on the 2-core CI VM).
     """
     q, dq, ddq = traj.q, traj.dq, traj.ddq
     kin = evaluate(arm, q, traj.task.rows, method=method)
