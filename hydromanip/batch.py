@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ._trig import cos_sin
+
 #: An entry of a batch vector or matrix: a constant or an array over the batch.
 Value = float | np.ndarray
 Vec = list  # [Value, Value, Value]
@@ -174,21 +176,63 @@ def _rotation(axis: Vec, aligned: str | None, c: Value, s: Value) -> Mat:
     ]
 
 
-@dataclass(frozen=True)
 class Poses:
-    """World poses of every joint over a chunk of samples (joint 0 is the universe).
+    """Joint poses over a chunk of samples (joint 0 is the universe), in the world frame and,
+    when asked for, in the frame of any joint above them (:meth:`relative`).
 
     Attributes:
-        R: Per joint, the rotation (3x3 nested list of Values).
-        p: Per joint, the origin [m] (list of 3 Values).
+        R: Per joint, the world rotation (3x3 nested list of Values).
+        p: Per joint, the world origin [m] (list of 3 Values).
         axis: Per joint, the world joint axis (zeros for the universe).
         n: Number of samples.
     """
 
-    R: list
-    p: list
-    axis: list
-    n: int
+    def __init__(self, chain: Chain, q: np.ndarray):
+        self.n = q.shape[1]
+        self._chain, self._q = chain, q
+        self._motion: dict[int, tuple] = {}  # joint -> (c, s) of a rotation, or q of a slide
+        self._rel: dict[tuple[int, int], tuple] = {}  # (joint, root) -> (R, p, axis)
+        world = [self.relative(j) for j in range(len(chain.joints))]
+        self.R, self.p, self.axis = (list(x) for x in zip(*world, strict=True))
+
+    def relative(self, joint: int, root: int = 0) -> tuple[Mat, Vec, Vec]:
+        """(R, p, axis) of ``joint`` in the frame of ``root``, a joint on its path from the
+        universe (0: the world). Below a common ancestor the terms of the path above it are
+        left out: a length between two bodies costs only the joints between them."""
+        key = (joint, root)
+        hit = self._rel.get(key)
+        if hit is not None:
+            return hit
+        if joint == root:
+            hit = (IDENTITY, ZERO, ZERO)
+        else:
+            jt = self._chain.joints[joint]
+            Rp, pp, _ = self.relative(jt.parent, root)
+            Rpm = matmul(Rp, jt.rotation)
+            pj = [add(a, b) for a, b in zip(pp, matvec(Rp, jt.translation), strict=True)]
+            a = matvec(Rpm, jt.axis)
+            motion = self._joint_motion(joint, jt)
+            if jt.kind == "prismatic":
+                pj = [add(x, mul(ai, motion)) for x, ai in zip(pj, a, strict=True)]
+                Rj = Rpm
+            else:
+                Rj = matmul(Rpm, _rotation(jt.axis, jt.aligned, *motion))
+            hit = (Rj, pj, a)
+        self._rel[key] = hit
+        return hit
+
+    def _joint_motion(self, joint: int, jt: _Joint):
+        hit = self._motion.get(joint)
+        if hit is None:
+            q = self._q
+            if jt.kind == "prismatic":
+                hit = q[jt.idx_q]
+            elif jt.kind == "continuous":
+                hit = (q[jt.idx_q], q[jt.idx_q + 1])
+            else:
+                hit = cos_sin(q[jt.idx_q])
+            self._motion[joint] = hit
+        return hit
 
 
 class Chain:
@@ -223,36 +267,15 @@ class Chain:
 
     def poses(self, q: np.ndarray) -> Poses:
         """Joint poses at the configurations ``q`` of shape (nq, N) (batch on the last axis)."""
-        n = q.shape[1]
-        R: list = [IDENTITY]
-        p: list = [ZERO]
-        axes: list = [ZERO]
-        for jt in self.joints[1:]:
-            Rp, pp = R[jt.parent], p[jt.parent]
-            Rpm = matmul(Rp, jt.rotation)
-            pj = [add(a, b) for a, b in zip(pp, matvec(Rp, jt.translation), strict=True)]
-            a = matvec(Rpm, jt.axis)
-            if jt.kind == "prismatic":
-                qv = q[jt.idx_q]
-                pj = [add(x, mul(ai, qv)) for x, ai in zip(pj, a, strict=True)]
-                Rj = Rpm
-            else:
-                if jt.kind == "continuous":
-                    c, s = q[jt.idx_q], q[jt.idx_q + 1]
-                else:
-                    c, s = np.cos(q[jt.idx_q]), np.sin(q[jt.idx_q])
-                Rj = matmul(Rpm, _rotation(jt.axis, jt.aligned, c, s))
-            R.append(Rj)
-            p.append(pj)
-            axes.append(a)
-        return Poses(R=R, p=p, axis=axes, n=n)
+        return Poses(self, q)
 
-    def frame_position(self, poses: Poses, frame_id: int) -> Vec:
-        """World position [m] of frame ``frame_id`` (3 Values)."""
+    def frame_position(self, poses: Poses, frame_id: int, root: int = 0) -> Vec:
+        """Position [m] of frame ``frame_id`` (3 Values), in the world or in the frame of the
+        joint ``root`` above it (see :meth:`Poses.relative`)."""
         f = self.model.frames[frame_id]
-        j = f.parentJoint
+        R, p, _ = poses.relative(f.parentJoint, root)
         t = _constants(f.placement.translation)
-        return [add(a, b) for a, b in zip(poses.p[j], matvec(poses.R[j], t), strict=True)]
+        return [add(a, b) for a, b in zip(p, matvec(R, t), strict=True)]
 
     def point_jacobian(
         self, poses: Poses, joint: int, point: Vec, angular: bool = False
@@ -277,29 +300,36 @@ class Chain:
 
         dL/dq = u^T (J_rod - J_base)[:3], u = (p_rod - p_base) / L. A joint that moves both pins
         moves them rigidly and contributes exactly 0 (u . (a x d) = 0 for d parallel to u), so
-        only the joints that support one pin and not the other are evaluated.
+        only the joints that support one pin and not the other are evaluated, and all of it in
+        the frame of the deepest joint that supports both pins: lengths and dot products do
+        not depend on the frame, and the joints above it drop out.
 
         Returns:
-            ``(base, rod, L, row)``: pin positions (3 Values each), L (Value) and
-            row: velocity index -> Value (the non-zero entries).
+            ``(L, row)``: L (Value) and row: velocity index -> Value (the non-zero entries).
         """
         frames = self.model.frames
         jb, jr = frames[base_frame].parentJoint, frames[rod_frame].parentJoint
-        base = self.frame_position(poses, base_frame)
-        rod = self.frame_position(poses, rod_frame)
+        sb, sr = self.supports[jb], self.supports[jr]
+        root = 0
+        for a, b in zip(sb, sr, strict=False):  # the path from the universe both pins share
+            if a != b:
+                break
+            root = a
+        base = self.frame_position(poses, base_frame, root)
+        rod = self.frame_position(poses, rod_frame, root)
         d = vsub(rod, base)
         length = np.sqrt(dot(d, d))
-        u = [x / length for x in d]
-        sb, sr = set(self.supports[jb]), set(self.supports[jr])
         row: dict[int, Value] = {}
-        for k, point, sign in [(k, rod, 1.0) for k in self.supports[jr] if k not in sb] + [
-            (k, base, -1.0) for k in self.supports[jb] if k not in sr
+        for k, point, sign in [(k, rod, 1.0) for k in sr if k not in sb] + [
+            (k, base, -1.0) for k in sb if k not in sr
         ]:
-            jt, a = self.joints[k], poses.axis[k]
-            col = a if jt.kind == "prismatic" else cross(a, vsub(point, poses.p[k]))
-            val = dot(u, col)
-            row[jt.idx_v] = val if sign > 0 else -val
-        return base, rod, length, row
+            jt = self.joints[k]
+            _, o, a = poses.relative(k, root)
+            col = a if jt.kind == "prismatic" else cross(a, vsub(point, o))
+            val = dot(d, col)  # L u . col, u = d / L
+            if not (_const(val) and val == 0.0):
+                row[jt.idx_v] = val / length if sign > 0 else -val / length
+        return length, row
 
 
 def point_bias_acceleration(

@@ -122,16 +122,17 @@ def evaluate(
     return _evaluate_batch(arm, chain, np.asarray(q, float), rows, chunk)
 
 
-def evaluate_chunk(arm: Arm, chain, qT: np.ndarray, rows=(0, 1, 2)) -> dict:
+def evaluate_chunk(arm: Arm, chain, qT: np.ndarray, rows=(0, 1, 2), pins: bool = False) -> dict:
     """Kinematics of one chunk in structure-of-arrays form (batch on the last axis).
 
     Args:
         qT: Configurations, shape (nq, N).
+        pins: Also return the world pin positions.
 
     Returns:
         ``x`` (3 Values), ``J`` (rows x nv Values), ``L`` (n Values), ``D`` (n x nv Values),
-        ``base`` and ``rod`` (per actuator 3 Values, or None for rotary); a Value is a float
-        constant or an (N,) array (see :mod:`hydromanip.batch`).
+        and with ``pins`` ``base`` and ``rod`` (per actuator 3 Values, or None for rotary); a
+        Value is a float constant or an (N,) array (see :mod:`hydromanip.batch`).
     """
     model = arm.model
     poses = chain.poses(qT)
@@ -143,20 +144,23 @@ def evaluate_chunk(arm: Arm, chain, qT: np.ndarray, rows=(0, 1, 2)) -> dict:
     n = arm.n
     L: list = [0.0] * n
     D = [[0.0] * model.nv for _ in range(n)]
-    base: list = [None] * n
-    rod: list = [None] * n
+    out = {"x": x, "J": J, "L": L, "D": D}
+    if pins:
+        out["base"], out["rod"] = [None] * n, [None] * n
     for i in range(n):
         if arm.is_cylinder[i]:
-            base[i], rod[i], L[i], row = chain.length_gradient(
-                poses, int(arm.base_ids[i]), int(arm.rod_ids[i])
-            )
+            b, r = int(arm.base_ids[i]), int(arm.rod_ids[i])
+            L[i], row = chain.length_gradient(poses, b, r)
             for c, val in row.items():
                 D[i][c] = val
+            if pins:
+                out["base"][i] = chain.frame_position(poses, b)
+                out["rod"][i] = chain.frame_position(poses, r)
         else:
             jm = model.joints[model.getJointId(arm.actuators[i].joint)]
             L[i] = qT[jm.idx_q]
             D[i][int(arm.joint_v[i])] = 1.0
-    return {"x": x, "J": J, "L": L, "D": D, "base": base, "rod": rod}
+    return out
 
 
 def _evaluate_batch(arm: Arm, chain, q: np.ndarray, rows, chunk: int) -> KinematicsBatch:
@@ -189,7 +193,7 @@ def _batch_fields(arm: Arm, chain, q: np.ndarray, rows, chunk: int, names) -> di
             buf[sl] = val
 
     for sl in chunks(N, chunk):
-        k = evaluate_chunk(arm, chain, np.ascontiguousarray(q[sl].T), rows)
+        k = evaluate_chunk(arm, chain, np.ascontiguousarray(q[sl].T), rows, "base" in names)
         for name, buf in buffers.items():
             for i, entry in enumerate(k[name]):  # a Value, or a row of Values
                 if isinstance(entry, list):

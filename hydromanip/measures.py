@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._trig import cos_sin
 from .errors import InputError
 
 _KINDS = ("velocity", "force")
@@ -307,9 +308,9 @@ def _closed_form_3x3_unchecked(a):
     detB = d0 * (d1 * d2 - a12 * a12) - a01 * (a01 * d2 - a12 * a02) + a02 * (a01 * a12 - d1 * a02)
     r = detB / (2.0 * p2 * p)
     r = np.clip(np.nan_to_num(r, nan=1.0), -1.0, 1.0)
-    phi = np.arccos(r) / 3.0
-    l1 = q + 2.0 * p * np.cos(phi)
-    l3 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    c, s = cos_sin(np.arccos(r) / 3.0)  # phi in [0, pi/3]
+    l1 = q + 2.0 * p * c
+    l3 = q - p * (c + math.sqrt(3.0) * s)  # 2 p cos(phi + 2 pi / 3)
     l2 = 3.0 * q - l1 - l3
     det = _det3(a)
     s1 = np.sqrt(np.maximum(l1, 0.0))

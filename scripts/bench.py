@@ -193,15 +193,18 @@ def rtb_loop(arm, traj, n: int) -> dict | None:
 
 def max_difference(fast, ref) -> float:
     """Largest relative difference over all timeseries columns (floor: 1e-3 of the column's
-    largest magnitude, as tests/test_batch.py)."""
+    largest magnitude, of the largest coordinate for the positions x, y, z: as
+    tests/test_batch.py)."""
     worst = 0.0
     cf, cr = fast.columns(), ref.columns()
+    reach = np.abs(ref.kin.x).max()
     for name, b in cr.items():
         a, b = np.asarray(cf[name], float), np.asarray(b, float)
         fin = np.isfinite(b)
         if not fin.any():
             continue
-        scale = np.maximum(np.abs(b[fin]), 1e-3 * np.abs(b[fin]).max())
+        magnitude = reach if name in ("x", "y", "z") else np.abs(b[fin]).max()
+        scale = np.maximum(np.abs(b[fin]), 1e-3 * magnitude)
         scale[scale == 0] = 1.0
         worst = max(worst, float((np.abs(a[fin] - b[fin]) / scale).max()))
     return worst

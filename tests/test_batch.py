@@ -13,6 +13,7 @@ import pinocchio as pin
 import pytest
 
 from hydromanip import measures as ms
+from hydromanip._trig import cos_sin
 from hydromanip.actuators import load_actuators
 from hydromanip.arm import build_arm
 from hydromanip.batch import Chain
@@ -30,8 +31,9 @@ RTOL = 1e-12
 FLOOR = 1e-3
 
 
-def assert_same(a, b, name="", rtol=RTOL):
-    """``a`` equals the reference ``b`` to ``rtol`` relative (see FLOOR); inf/NaN must match."""
+def assert_same(a, b, name="", rtol=RTOL, magnitude=None):
+    """``a`` equals the reference ``b`` to ``rtol`` relative (see FLOOR; ``magnitude``, if
+    given, replaces the column's largest magnitude there); inf/NaN must match."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     assert a.shape == b.shape, name
     finite = np.isfinite(b)
@@ -39,7 +41,7 @@ def assert_same(a, b, name="", rtol=RTOL):
     a, b = a[finite], b[finite]
     if b.size == 0:
         return
-    scale = np.maximum(np.abs(b), FLOOR * np.abs(b).max())
+    scale = np.maximum(np.abs(b), FLOOR * (np.abs(b).max() if magnitude is None else magnitude))
     err = np.abs(a - b) / np.where(scale > 0, scale, 1.0)
     rtol = np.broadcast_to(rtol, finite.shape)[finite]
     assert (err <= rtol).all(), f"{name}: max relative difference {err.max():.3g}"
@@ -142,7 +144,7 @@ def test_chain_equals_pinocchio_on_every_joint_type():
             np.testing.assert_allclose(J, Jref, rtol=0, atol=1e-13)
         # a pin-to-pin length between frames on joints 1 and 5
         b, r = frames[1], frames[5]
-        _, _, length, row = chain.length_gradient(poses, b, r)
+        length, row = chain.length_gradient(poses, b, r)
         d = data.oMf[r].translation - data.oMf[b].translation
         dJ = (
             pin.getFrameJacobian(model, data, r, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
@@ -154,6 +156,83 @@ def test_chain_equals_pinocchio_on_every_joint_type():
             mine[c] = np.broadcast_to(v, (50,))[s]
         assert abs(float(length[s]) - np.linalg.norm(d)) < 1e-13
         np.testing.assert_allclose(mine, grad, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize(
+    "centre, half_width",
+    [(0.0, np.pi), (0.0, 50.0), (0.0, 1e-8), (np.pi / 2, 1e-6), (np.pi, 1e-6), (0.0, 1e4)],
+    ids=["one-turn", "many-turns", "near-0", "near-pi/2", "near-pi", "far"],
+)
+def test_half_angle_cos_sin_are_within_an_ulp_of_numpys(centre, half_width):
+    """cos_sin (tan of the half angle) against numpy's libm cos and sin: 1 ulp of 1
+    (2.2e-16) absolute everywhere, and the sine to 4e-16 relative where it nears 0."""
+    x = centre + np.random.default_rng(5).uniform(-half_width, half_width, 100_000)
+    c, s = cos_sin(x)
+    assert np.abs(c - np.cos(x)).max() <= 2.3e-16
+    assert np.abs(s - np.sin(x)).max() <= 2.3e-16
+    nz = np.sin(x) != 0
+    assert (np.abs(s - np.sin(x))[nz] / np.abs(np.sin(x))[nz]).max() < 4e-16
+
+
+def _branched_model():
+    """A tree: j0 -> j1, then two branches off j1 (j2 revolute-unaligned; j3 prismatic -> j4)."""
+    rng = np.random.default_rng(7)
+    model = pin.Model()
+    axis = rng.normal(size=3)
+    spec = [
+        ("j0", 0, pin.JointModelRZ()),
+        ("j1", 1, pin.JointModelRY()),
+        ("j2", 2, pin.JointModelRevoluteUnaligned(*(axis / np.linalg.norm(axis)))),
+        ("j3", 2, pin.JointModelPX()),
+        ("j4", 4, pin.JointModelRX()),
+    ]
+    for name, parent, jm in spec:
+        placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.3)
+        j = model.addJoint(parent, jm, placement, name)
+        model.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
+    for k, parent in enumerate([0, 1, 3, 3, 5]):  # f2 and f3 on the same body
+        model.addFrame(pin.Frame(f"f{k}", parent, pin.SE3.Random(), pin.FrameType.OP_FRAME))
+    return model
+
+
+@pytest.mark.parametrize(
+    "pins",
+    [("f3", "f4"), ("f4", "f3"), ("f0", "f4"), ("f1", "f2"), ("f2", "f3")],
+    ids=[
+        "across-branches",
+        "across-branches-reversed",
+        "from-the-world",
+        "down-one-branch",
+        "one-body",
+    ],
+)
+def test_length_gradient_in_the_common_frame_equals_pinocchio(pins):
+    """L and dL/dq, evaluated in the frame of the pins' deepest common joint, equal the world
+    formula u^T (J_rod - J_base)[:3] of Pinocchio's frame Jacobians (1e-13: a few roundings of
+    O(1) lengths); a length within one body is constant with an empty row."""
+    model = _branched_model()
+    data = model.createData()
+    chain = Chain(model)
+    rng = np.random.default_rng(8)
+    qs = rng.uniform(-2, 2, size=(40, model.nq))
+    poses = chain.poses(np.ascontiguousarray(qs.T))
+    b, r = (model.getFrameId(name) for name in pins)
+    length, row = chain.length_gradient(poses, b, r)
+    if pins == ("f2", "f3"):
+        assert row == {}
+    for s, q in enumerate(qs):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        d = data.oMf[r].translation - data.oMf[b].translation
+        dJ = (
+            pin.getFrameJacobian(model, data, r, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            - pin.getFrameJacobian(model, data, b, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        )[:3]
+        mine = np.zeros(model.nv)
+        for c, v in row.items():
+            mine[c] = np.broadcast_to(v, (len(qs),))[s]
+        assert abs(float(np.broadcast_to(length, (len(qs),))[s]) - np.linalg.norm(d)) < 1e-13
+        np.testing.assert_allclose(mine, (d / np.linalg.norm(d)) @ dJ, rtol=0, atol=1e-13)
 
 
 # --- dynamics -----------------------------------------------------------------------------
@@ -273,9 +352,13 @@ def _compare_results(fast, ref):
     # J (numpy's and Pinocchio's) give measures that differ by ~eps * condition relative
     cond = np.minimum(ref.measures["mve"].condition, 1e300)
     sensitive = RTOL + 8 * np.finfo(float).eps * cond
+    # a coordinate of the path can stay ~0 (z of a horizontal circle: 1e-11 m of tracking
+    # error): positions are compared on the scale of the position, not of the coordinate
+    reach = np.abs(ref.kin.x).max()
     for name in cr:
         rtol = sensitive if name.startswith(("mve_", "mfe_", "det_J")) else RTOL
-        assert_same(cf[name], cr[name], name, rtol)
+        magnitude = reach if name in ("x", "y", "z") else None
+        assert_same(cf[name], cr[name], name, rtol, magnitude)
     for prefix in ("mve", "mfe", "mpe", "mpe_nl"):
         np.testing.assert_array_equal(fast.measures[prefix].singular, ref.measures[prefix].singular)
     for name in ("K_L", "K"):
