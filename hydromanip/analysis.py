@@ -1,6 +1,6 @@
 """Correlation of manipulability measures with power (paper section 3.2, eq. 24, Tables 2, 5).
 
-Pure numpy/scipy. Rule for degenerate data: a part of a signal is "flat" when
+Pure numpy. Rule for degenerate data: a part of a signal is "flat" when
 max - min <= 1e-13 * max|x| (it differs only by rounding noise). A flat part gives cc = 0,
 and a flat window gives variance, skewness and excess kurtosis 0 (the last two are 0/0
 there); never NaN and never a warning.
@@ -24,7 +24,6 @@ from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
-import scipy.fft
 from numpy.lib.stride_tricks import sliding_window_view
 
 from .errors import InputError
@@ -212,9 +211,11 @@ def _cross(u: np.ndarray, v: np.ndarray, iv: np.ndarray, m: int) -> tuple[np.nda
     if w * (2 * m + 1) <= _DIRECT_MAX:
         vp = np.pad(v[iv], ((0, 0), (m, m)))
         return np.einsum("ri,rki->rk", u, sliding_window_view(vp, w, axis=1)), float(w)
-    n = scipy.fft.next_fast_len(w + m, real=True)
-    f = np.conj(scipy.fft.rfft(u, n, axis=1)) * scipy.fft.rfft(v, n, axis=1)[iv]
-    c = scipy.fft.irfft(f, n, axis=1)
+    # numpy's FFT (scipy.fft is the same pocketfft, but importing scipy costs ~0.25 s of a run);
+    # a power of two >= w + m: no wrap-around, and at most twice the shortest padding
+    n = 1 << (w + m - 1).bit_length()
+    f = np.conj(np.fft.rfft(u, n, axis=1)) * np.fft.rfft(v, n, axis=1)[iv]
+    c = np.fft.irfft(f, n, axis=1)
     return np.hstack([c[:, n - m :], c[:, : m + 1]]), _FFT_ERR * math.log2(n)
 
 

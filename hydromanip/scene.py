@@ -517,9 +517,13 @@ def set_animation(clips: dict[str, list[dict]], fps: float, play: bool, repetiti
 
 def quaternions(R: np.ndarray) -> np.ndarray:
     """Rotation matrices (k, 3, 3) as three.js quaternions [x, y, z, w], sign-continuous."""
-    from scipy.spatial.transform import Rotation
+    from eigenpy import Quaternion  # Eigen's, as Pinocchio's (scipy's costs ~0.1 s to import)
 
-    quat = Rotation.from_matrix(np.asarray(R, float)).as_quat()  # x, y, z, w
+    R = np.asarray(R, float)
+    quat = np.empty((len(R), 4))
+    for k, Rk in enumerate(R):
+        quat[k] = Quaternion(Rk).coeffs()  # x, y, z, w
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)  # unit, also for R rounded off SO(3)
     for k in range(1, len(quat)):
         if quat[k] @ quat[k - 1] < 0:
             quat[k] = -quat[k]

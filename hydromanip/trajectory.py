@@ -9,7 +9,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
-from scipy.optimize import least_squares
 
 from .arm import Arm
 from .errors import ConfigError, TrajectoryError
@@ -227,6 +226,8 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds):
     """Closest approach of the end effector to ``x`` within the joint limits: (distance [m], q)."""
+    from scipy.optimize import least_squares  # ~0.1 s to import; most runs never need it
+
     ee = _EndEffector(arm)
     target = np.asarray(x, float)[pos]
     sol = least_squares(
@@ -268,7 +269,10 @@ def _limits(arm: Arm):
 
 def _closest(arm: Arm, x, rows, limited: bool, seed: int = 0, start=None):
     """(distance [m], q) of the closest approach to ``x``: from ``start`` if given, else from
-    mid-range and then seeded random starts, within the joint limits if ``limited``."""
+    mid-range and then seeded random starts, within the joint limits if ``limited``.
+
+    Where the solution is isolated (as many position rows as joints) Gauss-Newton from
+    mid-range comes first; bounded least squares (scipy, imported then) where it fails."""
     finite, mid, bounds = _limits(arm)
     if not limited:
         bounds = (np.full_like(mid, -np.inf), np.full_like(mid, np.inf))
@@ -277,6 +281,10 @@ def _closest(arm: Arm, x, rows, limited: bool, seed: int = 0, start=None):
     if start is not None:
         hit = _newton(arm, x, start, pos, bounds)
         return hit if hit is not None else _reach_error(arm, x, start, pos, bounds)
+    if len(pos) == arm.model.nv:  # an isolated solution: the one Newton finds from mid-range
+        hit = _newton(arm, x, mid, pos, bounds, iterations=50)
+        if hit is not None:
+            return hit
     rng = np.random.default_rng(seed)
     best = (np.inf, mid)
     for attempt in range(12):
@@ -297,8 +305,9 @@ def initial_configuration(
     """A configuration that puts the end effector at ``x`` [m], inside the joint limits if
     ``limited``.
 
-    Bounded least squares (scipy) from the middle of the joint ranges, then from seeded random
-    starts. Raises TrajectoryError with the remaining distance if ``x`` cannot be reached.
+    Gauss-Newton (where the solution is isolated) or bounded least squares (scipy) from the
+    middle of the joint ranges, then bounded least squares from seeded random starts. Raises
+    TrajectoryError with the remaining distance if ``x`` cannot be reached.
     """
     if arm.model.nq != arm.model.nv:
         raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
@@ -602,7 +611,7 @@ def track(
         circle: The path.
         task: The task space (default: position x, y, z).
         gain: Feedback gain k [1/s] that pulls integration drift back onto the path.
-        q0: Start configuration; default found by bounded least squares.
+        q0: Start configuration; default :func:`initial_configuration` of the first point.
         per_step: Samples per RK4 step (default :func:`samples_per_step`; 1: a step per
             sample, as before dense output); always 1 where q is not a plain vector.
 

@@ -43,6 +43,7 @@ from hydromanip.scene import (
     arm_visuals,
     build_scene,
     characteristic_length,
+    quaternions,
     static_html,
     write_html,
 )
@@ -129,6 +130,20 @@ def assert_ellipsoid(T: np.ndarray, M: np.ndarray, scale: float, center: np.ndar
 # ---------------------------------------------------------------------------------------------
 # Scene data
 # ---------------------------------------------------------------------------------------------
+
+
+def test_quaternions_equal_scipys_up_to_sign_and_stay_sign_continuous():
+    """Eigen's matrix-to-quaternion (as the scene uses) against scipy's Rotation: the same
+    rotation to 1e-15, unit, [x, y, z, w] order, and no sign flip between neighbours."""
+    R = Rotation.random(500, random_state=3).as_matrix()
+    R[1::2] = R[::2]  # neighbours equal: a flip there would be the sign rule's fault
+    q = quaternions(R)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, rtol=0, atol=1e-15)
+    ref = Rotation.from_matrix(R).as_quat()
+    same = np.abs(np.einsum("ij,ij->i", q, ref))
+    np.testing.assert_allclose(same, 1.0, rtol=0, atol=1e-15)
+    assert (np.einsum("ij,ij->i", q[1:], q[:-1]) >= 0).all()
 
 
 def test_scene_data_round_trip(tmp_path, data):
