@@ -62,7 +62,7 @@ def joint_torques(
 
         raise ConfigError(f"dynamics method {method!r} is not one of {', '.join(METHODS)}")
     model, data = arm.model, arm.data
-    q, dq, ddq = (np.asarray(a, float) for a in (q, dq, ddq))
+    q, dq, ddq = (np.ascontiguousarray(a, float) for a in (q, dq, ddq))
     N = len(q)
     if method == "loop" or N == 0:
         out = np.empty((N, model.nv))
@@ -72,14 +72,13 @@ def joint_torques(
     # below a few chunks the threads cost more to start than they save
     threads = threads or (default_threads() if N >= PARALLEL_FROM else 1)
     pool = _pool(model, threads)
-    tau = np.empty((model.nv, N))
+    # A C-ordered (N, nv) array is, transposed, the column-major (nv, N) matrix Pinocchio
+    # takes: the transposed views go in and out without a copy (~10 % of the RNEA).
+    tau = np.empty((N, model.nv))
     for s in range(0, N, chunk):
         sl = slice(s, min(s + chunk, N))
-        out = np.empty((model.nv, sl.stop - s))
-        args = (np.ascontiguousarray(a[sl].T) for a in (q, dq, ddq))
-        pin.rneaInParallel(threads, pool, *args, out)
-        tau[:, sl] = out
-    return tau.T
+        pin.rneaInParallel(threads, pool, q[sl].T, dq[sl].T, ddq[sl].T, tau[sl].T)
+    return tau
 
 
 def _diagonal_pattern(D: np.ndarray) -> np.ndarray | None:

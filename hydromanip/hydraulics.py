@@ -186,9 +186,13 @@ def power_maps(D: np.ndarray, hyd: Hydraulics, P_p: np.ndarray, v: np.ndarray):
     (N, n, n) views of (n, n, N) buffers, filled chunk by chunk (the temporaries stay in cache).
     """
     N, n, m = D.shape
-    K_L, K = np.zeros((n, m, N)), np.zeros((n, m, N))
-    # an all-zero column of D: its products are the zeros already there
+    K_L, K = np.empty((n, m, N)), np.empty((n, m, N))
+    # an all-zero entry of D (the paper's arm: off the diagonal) gives zeros, written once
+    # here; every entry is written once (a zero-filled buffer is written twice when reused)
     cols = [[j for j in range(m) if i == j or np.any(D[:, i, j])] for i in range(n)]
+    for i in range(n):
+        for j in set(range(m)) - set(cols[i]):
+            K_L[i, j] = K[i, j] = 0.0
     for sl in chunks(N, CHUNK):
         for i in range(n):
             ext = hyd.direction[sl, i] > 0

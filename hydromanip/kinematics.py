@@ -184,23 +184,19 @@ def _batch_fields(arm: Arm, chain, q: np.ndarray, rows, chunk: int, names) -> di
     tune_malloc()
     N, n, nv = len(q), arm.n, arm.model.nv
     shapes = {"x": (3,), "J": (len(rows), nv), "L": (n,), "D": (n, nv), "base": (n, 3)}
-    # zero-filled buffers: entries that are 0 by the model's structure (e.g. the off-diagonal
-    # moment arms of the paper's arm) are never written here
-    buffers = {name: np.zeros((*shapes.get(name, (n, 3)), N)) for name in names}
-
-    def put(buf, val, sl):
-        if not (isinstance(val, float) and val == 0.0):
-            buf[sl] = val
-
+    # Every entry is written once, the constants of the model's structure (such as the zero
+    # off-diagonal moment arms of the paper's arm) too: a zero-filled buffer would be
+    # written twice where it is reused memory (~20 ns per sample at 10^6).
+    buffers = {name: np.empty((*shapes.get(name, (n, 3)), N)) for name in names}
     for sl in chunks(N, chunk):
         k = evaluate_chunk(arm, chain, np.ascontiguousarray(q[sl].T), rows, "base" in names)
         for name, buf in buffers.items():
             for i, entry in enumerate(k[name]):  # a Value, or a row of Values
                 if isinstance(entry, list):
                     for j, val in enumerate(entry):
-                        put(buf[i, j], val, sl)
-                elif entry is not None:  # None: a rotary actuator has no pins
-                    put(buf[i], entry, sl)
+                        buf[i, j, sl] = val
+                else:  # None: a rotary actuator has no pins
+                    buf[i, ..., sl] = 0.0 if entry is None else entry
     return {name: np.moveaxis(buf, -1, 0) for name, buf in buffers.items()}
 
 
