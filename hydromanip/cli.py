@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import warnings
 from pathlib import Path
@@ -231,16 +230,9 @@ def _show(args: argparse.Namespace, out: Path, scene) -> int:
 
 def _analyse(args: argparse.Namespace):
     """The ``run`` analysis of the options: (result, summary)."""
-    import threading
     from dataclasses import replace
 
-    # scipy.linalg (~0.3 s to import; the trajectory's LU) is imported by a second thread while
-    # this one waits for xacro's process (~0.1 s of a run sooner). Nothing on this thread's
-    # path imports scipy meanwhile, so the two cannot wait for each other's import locks.
-    early = threading.Thread(target=importlib.import_module, args=("scipy.linalg",), daemon=True)
-    early.start()
     arm, config = _load_arm(args)
-    early.join()
     from ._checks import check_result
     from .pipeline import analyse_circle
     from .placement import default_radius, place_circle

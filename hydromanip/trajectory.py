@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
+from eigenpy import PartialPivLU
 
 from .arm import Arm
 from .errors import ConfigError, TrajectoryError
@@ -167,8 +167,6 @@ _POSTURE_GAIN = 5.0
 #: Unrecorded laps at most, and the change of q over a lap [rad] that ends them.
 _WARMUP_LAPS, _PERIODIC_TOL = 30, 1e-10
 
-_gesv = lapack.get_lapack_funcs("gesv", (np.zeros((2, 2)),))
-
 
 class _RateSolver:
     """dq from J dq = b: LU for a well-conditioned square J; otherwise damped least squares
@@ -190,12 +188,15 @@ class _RateSolver:
         """Solve J dq = b; for m < n add the projection of ``z`` on the null space of J."""
         m, n = J.shape
         if m == n:
-            lu, _, x, info = _gesv(J, b)
+            # Eigen's LU (eigenpy: Pinocchio's bindings), 2.2 us a call against LAPACK gesv's
+            # 0.8 us through scipy, whose import costs a run ~0.3 s (scipy 1.17's array API)
+            lu = PartialPivLU(J)
+            U = lu.matrixLU()
             # The last pivot of partial-pivoting LU against the first: a cheap estimate of
             # sigma_min / sigma_max (exact for triangular J, within a few x otherwise).
-            if info == 0 and abs(lu.item(-1)) > _DAMP_BELOW * abs(lu.item(0)):
+            if abs(U.item(-1)) > _DAMP_BELOW * abs(U.item(0)):
                 self.damped = False
-                return x
+                return lu.solve(b)
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
         self.damped = bool(m == n or s[-1] < _DAMP_BELOW * max(s[0], 1e-300))
         lam2 = (_DAMPING * s[0]) ** 2 if self.damped else 0.0
@@ -467,7 +468,8 @@ def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate
 
 class _BatchLU:
     """Partial-pivoting LU of a stack of small square matrices (the pivot choice of LAPACK
-    getrf: the first largest |entry| of the column), structure of arrays: ``A[i][j]`` is entry
+    getrf and of Eigen's PartialPivLU, which the per-step rate solver uses: the first largest
+    |entry| of the column), structure of arrays: ``A[i][j]`` is entry
     (i, j) over the K matrices, a float or a (K,) array."""
 
     def __init__(self, A: list):
