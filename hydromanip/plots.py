@@ -497,7 +497,8 @@ def write_figures(
         OutputError: ``out_dir`` or a file in it cannot be written.
     """
     out_dir = make_dir(out_dir)
-    done = _draw(_Columns(ts), table2, out_dir, _PROCESSES)
+    cols = _Columns(ts)
+    done = draw_in_turns(_BY_COST, lambda name: _write_one(name, cols, table2, out_dir), out_dir)
     return [done[name] for name in FIGURE_NAMES if done[name] is not None]
 
 
@@ -522,8 +523,9 @@ def _write_one(name: str, cols: _Columns, table2: Sequence[Mapping] | None, out_
 
 # --- drawing in forked processes ----------------------------------------------------------
 
-#: How many processes :func:`write_figures` draws in: 1, except in the process of a
-#: :class:`FigureWriter`, which sets it to the cores it may use (at most 2).
+#: How many processes :func:`draw_in_turns` (so :func:`write_figures`) draws in by default:
+#: 1, except in the process of a :class:`FigureWriter`, which sets it to the cores it may use
+#: (at most 2).
 _PROCESSES = 1
 
 #: The figures from the slowest to draw to the quickest (the default circle's): the processes
@@ -539,17 +541,26 @@ _BY_COST = (
 )
 
 
-def _draw(cols: _Columns, table2, out_dir: Path, processes: int) -> dict[str, Path | None]:
-    """Every figure's path (None: not drawable), drawn here or, with ``processes`` > 1, here
-    and in a second process forked now (POSIX), the two taking the figures in turns."""
+def draw_in_turns(
+    names: Sequence[str],
+    draw_one: Callable[[str], Path | None],
+    out_dir: Path,
+    processes: int | None = None,
+) -> dict[str, Path | None]:
+    """``draw_one(name)`` (the path written, or None) of every name, here or, with
+    ``processes`` > 1 (default: as many as this process may use, see :class:`FigureWriter`),
+    here and in a second process forked now (POSIX), the two taking the names in turns in
+    the order given (put the slowest first). ``out_dir`` is named in the error if the second
+    process dies."""
     import multiprocessing as mp
 
+    processes = _PROCESSES if processes is None else processes
     if processes < 2 or "fork" not in mp.get_all_start_methods():
-        return {name: _write_one(name, cols, table2, out_dir) for name in FIGURE_NAMES}
+        return {name: draw_one(name) for name in names}
     ctx = mp.get_context("fork")
     turn = ctx.Value("i", 0)
     inbox, outbox = ctx.Pipe(duplex=False)
-    helper = ctx.Process(target=_help_draw, args=(outbox, cols, table2, out_dir, turn))
+    helper = ctx.Process(target=_help_draw, args=(outbox, names, draw_one, turn))
     # No SIGTERM between the fork and the `try` that ends the helper: it would outlive us.
     held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
     try:
@@ -557,7 +568,7 @@ def _draw(cols: _Columns, table2, out_dir: Path, processes: int) -> dict[str, Pa
             helper.start()
         signal.pthread_sigmask(signal.SIG_SETMASK, held)
         outbox.close()
-        done = _take_turns(cols, table2, out_dir, turn)
+        done = _take_turns(names, draw_one, turn)
         if helper.pid is not None:
             done |= _reply(inbox, helper, out_dir)
             helper.join()
@@ -568,28 +579,28 @@ def _draw(cols: _Columns, table2, out_dir: Path, processes: int) -> dict[str, Pa
         _end(helper)
 
 
-def _take_turns(cols: _Columns, table2, out_dir: Path, turn) -> dict[str, Path | None]:
-    """Draw the next figure of :data:`_BY_COST` that no process has taken, until none is left;
-    on an error, leave none for the others either."""
+def _take_turns(names: Sequence[str], draw_one, turn) -> dict[str, Path | None]:
+    """Draw the next of ``names`` that no process has taken, until none is left; on an
+    error, leave none for the others either."""
     done = {}
     while True:
         with turn.get_lock():
             k = turn.value
             turn.value = k + 1
-        if k >= len(_BY_COST):
+        if k >= len(names):
             return done
         try:
-            done[_BY_COST[k]] = _write_one(_BY_COST[k], cols, table2, out_dir)
+            done[names[k]] = draw_one(names[k])
         except BaseException:
             with turn.get_lock():
-                turn.value = len(_BY_COST)
+                turn.value = len(names)
             raise
 
 
-def _help_draw(outbox, cols: _Columns, table2, out_dir: Path, turn) -> None:
-    """The second process of :func:`_draw`."""
+def _help_draw(outbox, names: Sequence[str], draw_one, turn) -> None:
+    """The second process of :func:`draw_in_turns`."""
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
-    _answer(outbox, lambda: _take_turns(cols, table2, out_dir, turn))
+    _answer(outbox, lambda: _take_turns(names, draw_one, turn))
 
 
 def _answer(outbox, work: Callable[[], Any]) -> None:
@@ -684,8 +695,9 @@ class FigureWriter:
     Args:
         processes: How many processes draw (default: 2 with 2 or more cores, else 1).
         draw: ``draw(data, out_dir, **kwargs)`` writes the figures of ``data`` and returns
-            their paths; default :func:`write_figures` (the run's timeseries). Others (e.g.
-            the workspace map's) draw in the one process.
+            their paths; default :func:`write_figures` (the run's timeseries). One that
+            draws through :func:`draw_in_turns` (as the workspace map's) uses the
+            ``processes`` too.
     """
 
     def __init__(self, processes: int | None = None, draw: Callable | None = None):

@@ -478,12 +478,10 @@ FIGURES = (
 
 def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800) -> list[Path]:
     """PNG heatmaps of :data:`FIGURES` with the near-singular region hatched and cylinder
-    stroke limits outlined (matplotlib Figure objects, Agg; no pyplot)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
-
-    from .output import atomic_path
+    stroke limits outlined (matplotlib Figure objects, Agg; no pyplot), in the order of
+    :data:`FIGURES`; drawn by :func:`hydromanip.plots.draw_in_turns` (in two processes inside
+    a :class:`hydromanip.plots.FigureWriter`)."""
+    from .plots import draw_in_turns
 
     out_dir = Path(out_dir)
     xa, ya, xl, yl, idx = _slice2d(wmap)
@@ -493,8 +491,16 @@ def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800
     near = wmap.flags["near_singular"][idx][:: step[0], :: step[1]]
     stroke = wmap.flags["stroke_ok"][idx][:: step[0], :: step[1]]
     where = "" if wmap.grid == "xz" else ", other joints at mid-range"
-    paths = []
-    for name, title, scale in FIGURES:
+    specs = {name: (title, scale) for name, title, scale in FIGURES}
+
+    def heatmap(name: str) -> Path:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.colors import LogNorm
+        from matplotlib.figure import Figure
+
+        from .output import atomic_path
+
+        title, scale = specs[name]
         z = np.asarray(wmap.fields[name][idx][:: step[0], :: step[1]], float)
         z = np.where(reach & np.isfinite(z), z, np.nan)
         fig = Figure(figsize=(6.4, 5.0), dpi=100)
@@ -533,8 +539,10 @@ def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800
         path = out_dir / f"map_{name}.png"
         with atomic_path(path) as tmp:  # zlib level 1, as plots.py: faster, files ~10 % larger
             fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
-        paths.append(path)
-    return paths
+        return path
+
+    done = draw_in_turns(list(specs), heatmap, out_dir)
+    return [done[name] for name in specs]
 
 
 def map_command(args) -> int:
@@ -549,8 +557,8 @@ def map_command(args) -> int:
     if not (0 <= args.near_singular <= 1):
         raise ConfigError(f"--near-singular must be in [0, 1], got {args.near_singular}")
     # Forked first: matplotlib imports there while the map is computed, and the heatmaps are
-    # drawn there while this process writes map.npz.
-    with FigureWriter(processes=1, draw=write_figures) as drawing:
+    # drawn there (and in a second process forked then) while this process writes map.npz.
+    with FigureWriter(draw=write_figures) as drawing:
         arm, _ = _load_arm(args)
         t0 = time.perf_counter()
         wmap = workspace_map(
