@@ -385,12 +385,6 @@ def point_bias_acceleration(
     return lin + ang if angular else lin
 
 
-def chunks(n: int, size: int):
-    """Slices of ``range(n)`` of at most ``size`` samples."""
-    for s in range(0, n, size):
-        yield slice(s, min(s + size, n))
-
-
 _malloc_tuned = False
 
 

@@ -7,9 +7,11 @@ import os
 import numpy as np
 import pinocchio as pin
 
+from ._chunks import chunks
 from .arm import Arm
 
-#: Samples per call of Pinocchio's batch RNEA (bounds the temporary copies).
+#: Samples per call of Pinocchio's batch RNEA, which reads and writes the arrays in place (at
+#: 10^6 samples on the CI VM, calls of 4096 samples up to one call for all cost the same).
 CHUNK = 16384
 #: Fewest samples for which the batch RNEA uses more than one thread by default.
 PARALLEL_FROM = 32768
@@ -75,8 +77,7 @@ def joint_torques(
     # A C-ordered (N, nv) array is, transposed, the column-major (nv, N) matrix Pinocchio
     # takes: the transposed views go in and out without a copy (~10 % of the RNEA).
     tau = np.empty((N, model.nv))
-    for s in range(0, N, chunk):
-        sl = slice(s, min(s + chunk, N))
+    for sl in chunks(N, chunk):
         pin.rneaInParallel(threads, pool, q[sl].T, dq[sl].T, ddq[sl].T, tau[sl].T)
     return tau
 

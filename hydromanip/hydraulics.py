@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._chunks import chunks
 from .arm import Arm
-from .batch import chunks
 
 #: Relative slack on the pressure bounds, for round-off only [-].
 PRESSURE_RTOL = 1e-9
@@ -136,8 +136,7 @@ def hydraulics(arm: Arm, F: np.ndarray, v: np.ndarray, chunk: int = CHUNK) -> Hy
     kb_cap, kb_rod = arm.bernoulli
     slack = PRESSURE_RTOL * p_s
     lo_ok, hi_ok = p_t - slack, p_s + slack
-    for s in range(0, N, chunk):
-        sl = slice(s, min(s + chunk, N))
+    for sl in chunks(N, chunk):
         for i in range(n):
             f, vi = F[sl, i], v[sl, i]
             ext = direction[sl, i] > 0

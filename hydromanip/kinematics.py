@@ -179,7 +179,8 @@ def _evaluate_batch(arm: Arm, chain, q: np.ndarray, rows, chunk: int) -> Kinemat
 
 def _batch_fields(arm: Arm, chain, q: np.ndarray, rows, chunk: int, names) -> dict:
     """The fields ``names`` of :class:`KinematicsBatch` by :func:`evaluate_chunk`."""
-    from .batch import chunks, tune_malloc
+    from ._chunks import chunks
+    from .batch import tune_malloc
 
     tune_malloc()
     N, n, nv = len(q), arm.n, arm.model.nv

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._chunks import chunks
 from ._trig import cos_sin
 from .errors import InputError
 
@@ -236,11 +237,6 @@ CLOSED_FORM_COND = 1e2
 CHUNK = 16384
 
 
-def _chunks(n: int, size: int = CHUNK):
-    for s in range(0, n, size):
-        yield slice(s, min(s + size, n))
-
-
 #: sigma_1 range of the closed form: squares and cubes of the entries stay normal floats.
 _CLOSED_FORM_RANGE = (1e-90, 1e90)
 
@@ -355,7 +351,7 @@ def singular_values_and_det(
     S = np.empty((k, N))
     det = np.empty(N) if m == n else None
     diagonal = m == n and _is_diagonal(arr)
-    for sl in _chunks(N, chunk):
+    for sl in chunks(N, chunk):
         sub = arr[sl]
         d = [sub[:, i, i] for i in range(n)] if diagonal else None
         # the off-diagonal zeros of a diagonal batch are finite: only its diagonal is checked
@@ -410,7 +406,7 @@ def _from_sorted(
     singular = np.empty(N, dtype=bool)
     c = unit_ball_volume(k)
     bound = 10.0 ** (290 // k)  # a product of k factors within [1/bound, bound] is safe
-    for sl in _chunks(N, chunk):
+    for sl in chunks(N, chunk):
         s1, sk = s[sl, 0], s[sl, -1]
         sing = sk <= rtol * s1
         singular[sl] = sing

@@ -10,7 +10,9 @@ import numpy as np
 import pinocchio as pin
 from eigenpy import PartialPivLU
 
+from ._chunks import chunks
 from .arm import Arm
+from .batch import add, as_array, mul, point_bias_acceleration
 from .errors import ConfigError, TrajectoryError
 from .kinematics import chain_of
 
@@ -514,8 +516,6 @@ class _BatchLU:
 
 def _sum(values: list):
     """Sum of Values (floats or arrays), folding 0 constants."""
-    from .batch import add
-
     return functools.reduce(add, values, 0.0)
 
 
@@ -541,13 +541,10 @@ def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, 
     x, J and dJ dq from :mod:`hydromanip.batch`, one LU per J. Fills ``err`` everywhere and
     ``dQ``, ``ddQ`` where J passes the solver's LU test; returns that mask (the rest need the
     damped solve)."""
-    from .batch import as_array, mul, point_bias_acceleration
-
     model, fid = arm.model, arm.robot.ee_id
     joint, nv = model.frames[fid].parentJoint, model.nv
     ok = np.zeros(len(Q), dtype=bool)
-    for start in range(0, len(Q), _CHUNK):
-        sl = slice(start, min(start + _CHUNK, len(Q)))
+    for sl in chunks(len(Q), _CHUNK):
         n = sl.stop - sl.start
         poses = chain.poses(np.ascontiguousarray(Q[sl].T))
         xs = chain.frame_position(poses, fid)

@@ -33,8 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ._chunks import chunks
 from .arm import Arm
-from .batch import add, as_array, chunks, mul, tune_malloc
+from .batch import add, as_array, mul, tune_malloc
 from .errors import ConfigError
 from .kinematics import chain_of, evaluate_chunk, task_rows
 from .measures import singular_values_and_det, unit_ball_volume

@@ -18,6 +18,7 @@ from hydromanip.actuators import load_actuators
 from hydromanip.arm import build_arm
 from hydromanip.batch import Chain
 from hydromanip.dynamics import actuator_forces, joint_torques, rod_velocities
+from hydromanip.hydraulics import hydraulics, power_maps, power_pressure
 from hydromanip.kinematics import evaluate
 from hydromanip.pipeline import analyse_trajectory
 from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
@@ -83,6 +84,26 @@ def test_batch_kinematics_equals_pinocchio_loop(arm, rows):
         scale = np.abs(b).max()
         # entries that are 0 in exact arithmetic come out ~1e-17 from Pinocchio
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=RTOL * scale, err_msg=field)
+
+
+def test_structural_zeros_are_written_exactly(arm):
+    """The buffers of the fast path are not zero-filled: the entries that are 0 by the paper's
+    arm's structure (off-diagonal moment arms, K_L and K off the diagonal, the J entry of the
+    base joint along z) must be written as exact zeros, also into reused memory."""
+    q = _configurations(arm, 3000, 12)
+    garbage = np.full((3000, 3, 3), np.nan)  # freed just before: the next buffers may reuse it
+    del garbage
+    kin = evaluate(arm, q, chunk=1000)
+    off = ~np.eye(3, dtype=bool)
+    assert not np.any(kin.D[:, off]) and np.isfinite(kin.D).all()
+    assert not np.any(kin.J[:, 2, 0])
+    dq = np.random.default_rng(13).normal(size=q.shape)
+    tau = joint_torques(arm, q, dq, np.zeros_like(q))
+    F, v = actuator_forces(kin.D, tau), rod_velocities(kin.D, dq)
+    hyd = hydraulics(arm, F, v)
+    K_L, K = power_maps(kin.D, hyd, power_pressure(arm, hyd), v)
+    assert not np.any(K_L[:, off]) and not np.any(K[:, off])
+    assert np.isfinite(K_L).all() and np.isfinite(K).all()
 
 
 def test_batch_kinematics_does_not_depend_on_the_chunk_size(arm):
