@@ -1,7 +1,7 @@
 """hydromanip: power of fluid-driven robot arms along a task path, with MVE, MFE and MPE.
 
 Pure computation only: importing the package never imports matplotlib or meshcat. The names
-below are loaded on first use (``hydromanip.Result`` imports :mod:`hydromanip.pipeline`, and
+below are loaded on first use (``hydromanip.Result`` imports :mod:`hydromanip.studies.pipeline`, and
 with it Pinocchio and scipy, then), so that ``import hydromanip.cli`` or
 ``import hydromanip.errors`` costs next to nothing.
 """
@@ -12,14 +12,14 @@ __version__ = "0.1.0"
 
 #: Every public name of the package and the submodule that defines it.
 _SOURCES = {
-    "ActuatorConfig": "actuators",
-    "Circuit": "actuators",
-    "Cylinder": "actuators",
-    "Rotary": "actuators",
-    "load_actuators": "actuators",
-    "parse_actuators": "actuators",
-    "Arm": "arm",
-    "build_arm": "arm",
+    "ActuatorConfig": "model.actuators",
+    "Circuit": "model.actuators",
+    "Cylinder": "model.actuators",
+    "Rotary": "model.actuators",
+    "load_actuators": "model.actuators",
+    "parse_actuators": "model.actuators",
+    "Arm": "model.arm",
+    "build_arm": "model.arm",
     "ConfigError": "errors",
     "FeasibilityError": "errors",
     "FrameNotFoundError": "errors",
@@ -29,21 +29,21 @@ _SOURCES = {
     "RobotError": "errors",
     "TrajectoryError": "errors",
     "ViewerError": "errors",
-    "EllipsoidMeasures": "measures",
-    "ellipsoid_axes": "measures",
-    "ellipsoid_measures": "measures",
-    "unit_ball_volume": "measures",
-    "Result": "pipeline",
-    "analyse_circle": "pipeline",
-    "analyse_trajectory": "pipeline",
-    "DEFAULT_ACTUATORS": "robot",
-    "DEFAULT_ROBOT": "robot",
-    "Robot": "robot",
-    "load_robot": "robot",
-    "Circle": "trajectory",
-    "JointTrajectory": "trajectory",
-    "Task": "trajectory",
-    "track": "trajectory",
+    "EllipsoidMeasures": "physics.measures",
+    "ellipsoid_axes": "physics.measures",
+    "ellipsoid_measures": "physics.measures",
+    "unit_ball_volume": "physics.measures",
+    "Result": "studies.pipeline",
+    "analyse_circle": "studies.pipeline",
+    "analyse_trajectory": "studies.pipeline",
+    "DEFAULT_ACTUATORS": "model.robot",
+    "DEFAULT_ROBOT": "model.robot",
+    "Robot": "model.robot",
+    "load_robot": "model.robot",
+    "Circle": "physics.trajectory",
+    "JointTrajectory": "physics.trajectory",
+    "Task": "physics.trajectory",
+    "track": "physics.trajectory",
 }
 
 __all__ = sorted([*_SOURCES, "__version__"])

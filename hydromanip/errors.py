@@ -144,7 +144,7 @@ class FeasibilityError(HydromanipError):
     """A limit (joint, stroke, pressure) is violated and strict mode was asked for.
 
     Attributes:
-        report: The feasibility report of the run (see ``hydromanip.feasibility``), or {}.
+        report: The feasibility report of the run (see ``hydromanip.physics.feasibility``), or {}.
     """
 
     def __init__(self, message: str, report: dict | None = None):

@@ -31,20 +31,21 @@ sys.path.insert(0, str(ROOT))
 import pinocchio as pin  # noqa: E402
 import scipy  # noqa: E402
 
-from hydromanip import analysis, pipeline  # noqa: E402
-from hydromanip.actuators import load_actuators  # noqa: E402
-from hydromanip.arm import build_arm  # noqa: E402
-from hydromanip.dynamics import actuator_forces, joint_torques, rod_velocities  # noqa: E402
-from hydromanip.feasibility import feasibility  # noqa: E402
-from hydromanip.hydraulics import (  # noqa: E402
+from hydromanip.model.actuators import load_actuators  # noqa: E402
+from hydromanip.model.arm import build_arm  # noqa: E402
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot  # noqa: E402
+from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities  # noqa: E402
+from hydromanip.physics.feasibility import feasibility  # noqa: E402
+from hydromanip.physics.hydraulics import (  # noqa: E402
     bernoulli_ratio,
     hydraulics,
     power_maps,
     power_pressure,
 )
-from hydromanip.kinematics import evaluate  # noqa: E402
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot  # noqa: E402
-from hydromanip.trajectory import Circle, track  # noqa: E402
+from hydromanip.physics.kinematics import evaluate  # noqa: E402
+from hydromanip.physics.trajectory import Circle, track  # noqa: E402
+from hydromanip.studies import correlation as analysis  # noqa: E402
+from hydromanip.studies import pipeline  # noqa: E402
 
 STAGES = ("trajectory", "kinematics", "dynamics", "hydraulics", "measures", "analysis")
 
@@ -224,10 +225,10 @@ def shell_timing(cmd: list[str], repeats: int) -> dict:
 
 MAP_SNIPPET = """
 import sys, time, json
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.workspace_map import workspace_map
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.studies.workspace_map import workspace_map
 arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
 grid, n = sys.argv[1], int(float(sys.argv[2]))
 workspace_map(arm, grid, 4096)

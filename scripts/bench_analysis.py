@@ -23,7 +23,7 @@ from unittest import mock
 
 import numpy as np
 
-from hydromanip import analysis
+from hydromanip.studies import correlation as analysis
 
 RATE = 500.0
 MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")

@@ -44,7 +44,7 @@ SUFFIX = {"xacro": ".urdf.xacro", "urdf": ".urdf", "toml": ".toml"}
 
 def sources() -> dict[str, bytes]:
     """The real files: the xacro, its expansion and the TOML."""
-    from hydromanip.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, load_robot
+    from hydromanip.model.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, load_robot
 
     return {
         "xacro": DEFAULT_ROBOT.read_bytes(),
@@ -122,10 +122,10 @@ def _insane(model) -> str:
 def _try(kind: str, path: Path, robot, config) -> dict:
     import warnings
 
-    from hydromanip.actuators import load_actuators
-    from hydromanip.arm import build_arm
     from hydromanip.errors import HydromanipError
-    from hydromanip.robot import load_robot
+    from hydromanip.model.actuators import load_actuators
+    from hydromanip.model.arm import build_arm
+    from hydromanip.model.robot import load_robot
 
     try:
         with warnings.catch_warnings():
@@ -151,8 +151,8 @@ def _try(kind: str, path: Path, robot, config) -> dict:
 
 
 def worker() -> None:
-    from hydromanip.actuators import load_actuators
-    from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
+    from hydromanip.model.actuators import load_actuators
+    from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 
     robot, config = load_robot(), load_actuators(DEFAULT_ACTUATORS)
     with tempfile.TemporaryDirectory(prefix="hydromanip-fuzz-") as tmp:

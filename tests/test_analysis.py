@@ -1,4 +1,5 @@
-"""Tests of hydromanip.analysis: eq. 24 cross-correlation, Table 5 moments, Table 2 check."""
+"""Tests of hydromanip.studies.correlation: eq. 24 cross-correlation, Table 5 moments, Table 2
+check."""
 
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.lib.stride_tricks import sliding_window_view
 
-from hydromanip import analysis
-from hydromanip.analysis import (
+from hydromanip.errors import InputError
+from hydromanip.studies import correlation as analysis
+from hydromanip.studies.correlation import (
     PAPER_TABLE2,
     CorrelationRow,
     Moments,
@@ -30,7 +32,6 @@ from hydromanip.analysis import (
     windowed_cross_correlation,
     windowed_moments,
 )
-from hydromanip.errors import InputError
 
 RATE = 500.0  # Hz, the paper's sampling rate
 

@@ -12,17 +12,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hydromanip import measures as ms
-from hydromanip._trig import cos_sin
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
-from hydromanip.batch import Chain
-from hydromanip.dynamics import actuator_forces, joint_torques, rod_velocities
-from hydromanip.hydraulics import hydraulics, power_maps, power_pressure
-from hydromanip.kinematics import evaluate
-from hydromanip.pipeline import analyse_trajectory
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.trajectory import Circle, JointTrajectory, track
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics import measures as ms
+from hydromanip.physics._trig import cos_sin
+from hydromanip.physics.batch import Chain
+from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities
+from hydromanip.physics.hydraulics import hydraulics, power_maps, power_pressure
+from hydromanip.physics.kinematics import evaluate
+from hydromanip.physics.trajectory import Circle, JointTrajectory, track
+from hydromanip.studies.pipeline import analyse_trajectory
 
 #: The issue's bound: the fast path equals the straightforward one to 1e-12 relative.
 RTOL = 1e-12
@@ -439,7 +439,7 @@ def test_payload_and_chunking_leave_the_fast_pipeline_equal(arm):
 
 def test_multithreaded_rnea_of_a_long_trajectory_equals_the_loop(arm):
     """From PARALLEL_FROM samples on the RNEA runs on all cores: bit-identical."""
-    from hydromanip.dynamics import PARALLEL_FROM
+    from hydromanip.physics.dynamics import PARALLEL_FROM
 
     circle = Circle(laps=1, rate=250.0)
     lap = track(arm, circle)
@@ -472,7 +472,7 @@ def test_tune_malloc_turns_numpys_hugepage_advice_off_unless_told_otherwise(env,
     import sys
 
     code = (
-        "import numpy as np; from hydromanip.batch import tune_malloc; tune_malloc(); "
+        "import numpy as np; from hydromanip.physics.batch import tune_malloc; tune_malloc(); "
         "core = getattr(np, '_core', None) or np.core; "
         "print(core.multiarray._get_madvise_hugepage())"
     )

@@ -22,11 +22,18 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
-from hydromanip.pipeline import analyse_circle
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.scene import COLORS, HTML_FILE, SceneData, build_scene, viewer_script, write_html
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.studies.pipeline import analyse_circle
+from hydromanip.viz.scene import (
+    COLORS,
+    HTML_FILE,
+    SceneData,
+    build_scene,
+    viewer_script,
+    write_html,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SHOTS = REPO / "tests" / "screenshots"

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from hydromanip.cli import run_circle_main
-from hydromanip.output import read_timeseries
+from hydromanip.io.output import read_timeseries
 
 REPO = Path(__file__).resolve().parent.parent
 A_A, A_B = 3.167e-3, 2.6603e-3  # cap and annulus areas [m^2], paper Table 4
@@ -146,9 +146,9 @@ CUSTOM = [
 
 def _run_without_figures(monkeypatch, out: Path, argv: list[str]):
     """One CLI run with the figures skipped (they cost seconds and are checked above)."""
-    import hydromanip.plots
+    import hydromanip.viz.plots
 
-    monkeypatch.setattr(hydromanip.plots, "write_figures", lambda *a, **k: None)
+    monkeypatch.setattr(hydromanip.viz.plots, "write_figures", lambda *a, **k: None)
     code = run_circle_main([*argv, "--no-viewer", "--quiet", "--out", str(out)])
     assert code == 0
     return read_timeseries(out / "timeseries.csv"), json.loads((out / "summary.json").read_text())
@@ -264,7 +264,7 @@ QUICK = ["--laps", "1", "--rate", "50", "--no-viewer"]
 #: being drawn in their processes and summary.json is written.
 CTRL_C_WHILE_DRAWING = """
 import os, signal, sys, time
-import hydromanip.output as output
+import hydromanip.io.output as output
 write_json = output.write_json
 def write_json_then_ctrl_c(*args, **kwargs):
     write_json(*args, **kwargs)

@@ -14,18 +14,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
-from hydromanip.dynamics import actuator_forces, joint_torques
-from hydromanip.hydraulics import (
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.dynamics import actuator_forces, joint_torques
+from hydromanip.physics.hydraulics import (
     chamber_pressures,
     hydraulics,
     motion_direction,
     power_maps,
     power_pressure,
 )
-from hydromanip.pipeline import analyse_circle
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.studies.pipeline import analyse_circle
 
 L1, L2, L3 = 0.133, 0.549, 0.342  # link lengths [m], paper Table 3
 M1, M2, M3 = 7.3, 22.5, 15.7  # link masses [kg], paper Table 3
@@ -345,7 +345,7 @@ def test_feasibility_report_equals_its_definition_by_differences(arm):
     """The margins are min over samples of (x - lower) and (upper - x), the flags x - lower >= 0
     and upper - x >= 0 per sample (DESIGN.md's definition, formed difference by difference);
     the function's comparisons and extreme-sample margins give exactly the same numbers."""
-    from hydromanip.feasibility import feasibility
+    from hydromanip.physics.feasibility import feasibility
 
     rng = np.random.default_rng(7)
     n = 4000

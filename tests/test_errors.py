@@ -24,10 +24,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import hydromanip.output as output
+import hydromanip.io.output as output
 from hydromanip import errors
-from hydromanip.actuators import load_actuators, parse_actuators
-from hydromanip.arm import build_arm
 from hydromanip.cli import main, run_circle_main
 from hydromanip.errors import (
     ConfigError,
@@ -42,9 +40,11 @@ from hydromanip.errors import (
     XacroError,
     XacroTimeoutError,
 )
-from hydromanip.output import read_timeseries
-from hydromanip.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, Robot, frame_id, load_robot
-from hydromanip.validate import validate_urdf
+from hydromanip.io.output import read_timeseries
+from hydromanip.model.actuators import load_actuators, parse_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, Robot, frame_id, load_robot
+from hydromanip.model.validate import validate_urdf
 
 REPO = Path(__file__).resolve().parent.parent
 TOML = DEFAULT_ACTUATORS.read_text()
@@ -67,7 +67,7 @@ def _no_figures(monkeypatch):
         (out_dir / "power.png").write_bytes(b"\x89PNG\r\n\x1a\nnew")
         return [out_dir / "power.png"]
 
-    monkeypatch.setattr("hydromanip.plots.write_figures", fake)
+    monkeypatch.setattr("hydromanip.viz.plots.write_figures", fake)
 
 
 @pytest.fixture(scope="module")
@@ -384,8 +384,8 @@ def test_frame_lookups_never_hand_pinocchio_a_missing_id():
 def test_pinocchio_parser_message_is_captured_not_printed(urdf_text, monkeypatch, capfd):
     """With the checks bypassed, urdfdom prints its cause on the C-level stderr and drops the
     element; hydromanip captures that text into the error instead."""
-    import hydromanip.robot as robot_module
-    from hydromanip.robot import robot_from_urdf
+    import hydromanip.model.robot as robot_module
+    from hydromanip.model.robot import robot_from_urdf
 
     monkeypatch.setattr(robot_module, "validate_urdf", lambda *a, **k: None)
     text = _mutated(urdf_text, lambda r: _remove(r, "link", "base_link", "visual/geometry"))
@@ -404,7 +404,7 @@ def test_real_process_prints_one_line_even_when_c_code_complains(urdf_text, tmp_
     path = tmp_path / "arm.urdf"
     path.write_text(_mutated(urdf_text, lambda r: _remove(r, "link", "link1", "visual/geometry")))
     code = (
-        "import sys, hydromanip.robot as r; r.validate_urdf = lambda *a, **k: None; "
+        "import sys, hydromanip.model.robot as r; r.validate_urdf = lambda *a, **k: None; "
         "from hydromanip.cli import run_circle_main; sys.exit(run_circle_main(sys.argv[1:]))"
     )
     out = tmp_path / "out"
@@ -625,8 +625,8 @@ def test_circle_outside_the_workspace_says_how_far(earlier, capsys):
     assert distance == pytest.approx(2.08 - (0.133 + 0.549 + 0.342), abs=0.01)
     assert_untouched(earlier, before)
     with pytest.raises(TrajectoryError):
-        from hydromanip.pipeline import analyse_circle
-        from hydromanip.trajectory import Circle
+        from hydromanip.physics.trajectory import Circle
+        from hydromanip.studies.pipeline import analyse_circle
 
         analyse_circle(build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS)),
                        Circle(center=(2.0, 0, 0), laps=1, rate=50))  # fmt: skip
@@ -685,7 +685,7 @@ def test_path_through_a_singular_pose_completes_flagged_with_a_warning(urdf_text
     p0 = data.oMf[robot.ee_id].translation
     radius = 0.05
     normal = (0.5, 0.0, -math.sqrt(3) / 2)  # the plane through the radial direction and y
-    from hydromanip.trajectory import Circle
+    from hydromanip.physics.trajectory import Circle
 
     e1, _ = Circle(radius=radius, normal=normal).basis()
     center = p0 - radius * e1
@@ -783,10 +783,10 @@ def test_violated_limit_with_strict_exits_2(case, urdf_text, tmp_path, earlier, 
 
 
 def test_feasibility_error_carries_the_report(tmp_path):
-    from hydromanip._checks import check_result
     from hydromanip.errors import FeasibilityError
-    from hydromanip.pipeline import analyse_circle
-    from hydromanip.trajectory import Circle
+    from hydromanip.physics.trajectory import Circle
+    from hydromanip.studies.checks import check_result
+    from hydromanip.studies.pipeline import analyse_circle
 
     arm = build_arm(load_robot(), load_actuators(_short_stroke(tmp_path)))
     result = analyse_circle(arm, Circle(laps=1, rate=50))
@@ -808,7 +808,7 @@ def previous_run(tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("previous") / "results"
     mp = pytest.MonkeyPatch()
-    mp.setattr("hydromanip.plots.write_figures", lambda cols, d, table2=None: (
+    mp.setattr("hydromanip.viz.plots.write_figures", lambda cols, d, table2=None: (
         Path(d).mkdir(parents=True, exist_ok=True), (Path(d) / "power.png").write_bytes(b"old"),
     ))  # fmt: skip
     try:
@@ -864,7 +864,9 @@ def test_new_run_replaces_the_whole_set(previous, capsys):
 def test_unwritable_output_directory_exits_2_before_computing(make_out, fragments, tmp_path,
                                                               capsys, monkeypatch):  # fmt: skip
     (tmp_path / "a_file").write_text("x")
-    monkeypatch.setattr("hydromanip.robot.load_robot", lambda *a, **k: pytest.fail("computed"))
+    monkeypatch.setattr(
+        "hydromanip.model.robot.load_robot", lambda *a, **k: pytest.fail("computed")
+    )
     code, err = cli(capsys, QUICK, make_out(tmp_path))
     assert_failed(code, err, PROG, *fragments, "choose a")
     assert (tmp_path / "a_file").read_text() == "x"
@@ -986,7 +988,7 @@ def _message_fragments() -> dict[str, str]:
     the first argument of each ``raise ...Error(...)`` and of each ``check.fail(...)`` problem
     in validate.py."""
     out = {}
-    for path in sorted((REPO / "hydromanip").glob("*.py")):
+    for path in sorted((REPO / "hydromanip").rglob("*.py")):
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if not isinstance(node, ast.Call) or not node.args:

@@ -21,16 +21,16 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
-from hydromanip.hydraulics import chamber_pressures, hydraulics, motion_direction
-from hydromanip.measures import (
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.hydraulics import chamber_pressures, hydraulics, motion_direction
+from hydromanip.physics.measures import (
     ellipsoid_measures,
     ellipsoid_measures_fast,
     singular_values_fast,
     unit_ball_volume,
 )
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
 
 REPO = Path(__file__).resolve().parent.parent
 FUZZ = REPO / "scripts" / "fuzz.py"
@@ -75,7 +75,7 @@ def test_fuzz_inputs_are_reproducible_and_mutated():
 
 def test_fuzz_oracle_flags_what_pinocchio_alone_would_accept(tmp_path, monkeypatch):
     """Without hydromanip's checks, a negative mass loads: the fuzz reports it as a failure."""
-    import hydromanip.robot as robot_module
+    import hydromanip.model.robot as robot_module
 
     fuzz = _fuzz_module()
     robot, config = load_robot(), load_actuators(DEFAULT_ACTUATORS)

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from paper_arm import fk_eq21, jacobian_eq22
 
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
-from hydromanip.kinematics import evaluate
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.trajectory import _EndEffector
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.kinematics import evaluate
+from hydromanip.physics.trajectory import _EndEffector
 
 #: (a1, a2, phi) per cylinder [m, m, rad], paper eq. 23.
 CYLINDERS = [

@@ -9,13 +9,13 @@ import json
 import numpy as np
 import pytest
 
-from hydromanip import workspace_map as wm
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
 from hydromanip.cli import main
-from hydromanip.hydraulics import hydraulics
-from hydromanip.kinematics import evaluate
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.hydraulics import hydraulics
+from hydromanip.physics.kinematics import evaluate
+from hydromanip.studies import workspace_map as wm
 
 #: The map stores float32: 2^-24 ~ 6e-8 relative, so 1e-6 is rounding only.
 F32 = 1e-6

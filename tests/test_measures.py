@@ -1,4 +1,4 @@
-"""Tests of hydromanip.measures against independent oracles (closed forms, det, inv)."""
+"""Tests of hydromanip.physics.measures against independent oracles (closed forms, det, inv)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from hydromanip.errors import InputError
-from hydromanip.measures import (
+from hydromanip.physics.measures import (
     EllipsoidMeasures,
     ellipsoid_axes,
     ellipsoid_measures,
@@ -340,7 +340,7 @@ def test_velocity_and_force_measures_in_one_pass_equal_the_svd_path(family, shap
     """The one-pass pair equals :func:`ellipsoid_measures` of each kind (the SVD, logs for the
     volumes) to 1e-12 relative, with singular flags exact; extreme scales (1e-200, 1e150)
     take the logarithmic path for the unsafe products."""
-    from hydromanip.measures import velocity_and_force_measures_fast
+    from hydromanip.physics.measures import velocity_and_force_measures_fast
 
     rng = np.random.default_rng(11)
     for scale in (1.0, 1e-200, 1e150):

@@ -1,4 +1,5 @@
-"""The placement search (hydromanip.optimize, ``hydromanip optimize``): it finds at least what a
+"""The placement search (hydromanip.studies.optimize, ``hydromanip optimize``): it finds at least
+what a
 dense grid finds, its energies are run_circle.py's, its statistics are sane, its files are
 written and bad inputs exit 2 with one line. Seeded and coarse (25 Hz, one lap) to stay fast."""
 
@@ -24,7 +25,7 @@ from hydromanip import (
     load_robot,
 )
 from hydromanip.cli import main, run_circle_main
-from hydromanip.optimize import (
+from hydromanip.studies.optimize import (
     MEASURE_NAMES,
     Box,
     Evaluator,
@@ -34,7 +35,7 @@ from hydromanip.optimize import (
     tilted_normal,
     write_outputs,
 )
-from hydromanip.summary import _per_lap, summarise
+from hydromanip.studies.summary import _per_lap, summarise
 
 RATE, LAPS = 25.0, 1  # the coarse settings of the searches below (100 samples per lap)
 #: A box at the corner of the feasible region where the energy optimum lies (the default search

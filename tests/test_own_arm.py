@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
 from hydromanip.cli import main
-from hydromanip.kinematics import evaluate
-from hydromanip.measures import ellipsoid_measures
-from hydromanip.robot import load_robot
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import load_robot
+from hydromanip.physics.kinematics import evaluate
+from hydromanip.physics.measures import ellipsoid_measures
 
 ROOT = Path(__file__).resolve().parent.parent
 URDF = ROOT / "examples" / "planar_2link.urdf"
@@ -116,8 +116,8 @@ def test_documented_example_runs_end_to_end(tmp_path, monkeypatch):
 
 
 def test_actuators_file_beside_the_robot_file_is_the_default():
-    from hydromanip.actuators import load_actuators as load
-    from hydromanip.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, default_actuators
+    from hydromanip.model.actuators import load_actuators as load
+    from hydromanip.model.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, default_actuators
 
     assert default_actuators(URDF) == TOML
     assert default_actuators(None) == default_actuators(DEFAULT_ROBOT) == DEFAULT_ACTUATORS

@@ -1,4 +1,4 @@
-"""Tests of hydromanip.plots on a synthetic timeseries: files, PNG validity, robustness."""
+"""Tests of hydromanip.viz.plots on a synthetic timeseries: files, PNG validity, robustness."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from hydromanip import plots
 from hydromanip.errors import InputError, OutputError
-from hydromanip.plots import FIGURE_NAMES, build_figure, normalise_by_max, write_figures
+from hydromanip.viz import plots
+from hydromanip.viz.plots import FIGURE_NAMES, build_figure, normalise_by_max, write_figures
 
 REPO = Path(__file__).resolve().parents[1]
 N_SAMPLES = 500
@@ -254,7 +254,7 @@ def test_import_and_use_do_not_touch_pyplot(tmp_path):
         f"""
         import sys
         import numpy as np
-        import hydromanip.plots as plots
+        import hydromanip.viz.plots as plots
         t = np.linspace(0.0, 1.0, 200)
         ts = {{"t": t, "x": t, "y": t ** 2, "q1": t, "F1": t, "pA1": t, "P_pump": t}}
         paths = plots.write_figures(ts, {str(tmp_path)!r})
@@ -351,7 +351,8 @@ def test_figure_writer_reports_a_killed_process_as_an_output_error(ts3, tmp_path
 def test_figure_writer_process_ends_with_its_caller(tmp_path):
     """A caller killed outright (no cleanup) leaves no figure process behind."""
     code = (
-        "import os, hydromanip.plots as p; w = p.FigureWriter(); print(w._process.pid); os._exit(0)"
+        "import os, hydromanip.viz.plots as p; "
+        "w = p.FigureWriter(); print(w._process.pid); os._exit(0)"
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True

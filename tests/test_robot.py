@@ -11,7 +11,7 @@ import yourdfpy
 
 from hydromanip.cli import main, run_circle_main
 from hydromanip.errors import FrameNotFoundError
-from hydromanip.robot import load_robot
+from hydromanip.model.robot import load_robot
 
 #: Paper Table 3: link -> (length [m], mass [kg]).
 TABLE3 = {"link1": (0.133, 7.3), "link2": (0.549, 22.5), "link3": (0.342, 15.7)}

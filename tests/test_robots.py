@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from hydromanip.cli import main
-from hydromanip.output import read_timeseries
-from hydromanip.scene import SceneData
+from hydromanip.io.output import read_timeseries
+from hydromanip.viz.scene import SceneData
 
 # (robot, extra options): a 6-DOF arm with a redundant position task, a 7-DOF arm with a
 # gripper (finger joints off the end effector's chain are locked), a 6D task with a length

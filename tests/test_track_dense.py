@@ -16,13 +16,13 @@ from scipy.linalg import lapack
 from test_batch import _configurations, _generic_model
 from test_trajectory import ik_closed_form
 
-from hydromanip import trajectory as tj
-from hydromanip.actuators import ActuatorConfig, load_actuators
-from hydromanip.arm import build_arm
-from hydromanip.batch import Chain, point_bias_acceleration
-from hydromanip.placement import place_circle
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.trajectory import Circle, Task, check_reachable, samples_per_step, track
+from hydromanip.model.actuators import ActuatorConfig, load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics import trajectory as tj
+from hydromanip.physics.batch import Chain, point_bias_acceleration
+from hydromanip.physics.trajectory import Circle, Task, check_reachable, samples_per_step, track
+from hydromanip.studies.placement import place_circle
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from paper_arm import L1, L2, L3, fk_eq21, jacobian_eq22
 
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
 from hydromanip.errors import ConfigError, TrajectoryError
-from hydromanip.kinematics import evaluate
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.trajectory import Circle, track
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.kinematics import evaluate
+from hydromanip.physics.trajectory import Circle, track
 
 
 @pytest.fixture(scope="module")

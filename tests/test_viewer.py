@@ -25,12 +25,13 @@ import pytest
 import umsgpack
 from scipy.spatial.transform import Rotation
 
-from hydromanip.actuators import load_actuators
-from hydromanip.arm import build_arm
 from hydromanip.errors import InputError, OutputError, ViewerError
-from hydromanip.pipeline import analyse_circle
-from hydromanip.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.scene import (
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.trajectory import Circle
+from hydromanip.studies.pipeline import analyse_circle
+from hydromanip.viz.scene import (
     CAP,
     COLORS,
     ELLIPSOID_NAMES,
@@ -47,7 +48,6 @@ from hydromanip.scene import (
     static_html,
     write_html,
 )
-from hydromanip.trajectory import Circle
 
 PY = sys.executable
 CLI = "import sys; from hydromanip.cli import main; sys.exit(main(sys.argv[1:]))"
@@ -405,7 +405,7 @@ def test_urdf_meshes_boxes_and_spheres(tmp_path):
     stl = tmp_path / "part.stl"
     stl.write_bytes(STL)
     data = fake_data(MESH_URDF.format(obj=obj, stl=stl))
-    from hydromanip.scene import _Ids
+    from hydromanip.viz.scene import _Ids
 
     visuals = arm_visuals(data, np.arange(5), _Ids())
     kinds = {v.name: v.obj["geometries"][0] for v in visuals}
@@ -430,7 +430,7 @@ def test_urdf_meshes_boxes_and_spheres(tmp_path):
 
 def test_missing_mesh_warns_and_draws_the_joints(tmp_path):
     data = fake_data(MESH_URDF.format(obj=tmp_path / "gone.obj", stl=tmp_path / "gone.stl"))
-    from hydromanip.scene import _Ids
+    from hydromanip.viz.scene import _Ids
 
     with pytest.warns(UserWarning, match="visuals cannot be loaded"):
         visuals = arm_visuals(data, np.arange(5), _Ids())
@@ -462,7 +462,7 @@ def test_commands_are_what_meshcat_sends():
     import meshcat.geometry as mg
     from meshcat.path import Path as MPath
 
-    from hydromanip import scene as sc
+    from hydromanip.viz import scene as sc
 
     def strip(d):
         if isinstance(d, dict):
@@ -672,7 +672,7 @@ def wait_dead(pid: int, timeout: float = 10.0) -> bool:
 
 
 def test_server_serves_the_scene_and_stops(scene):
-    from hydromanip.viewer import MeshcatClient, MeshcatServer, send_scene
+    from hydromanip.viz.viewer import MeshcatClient, MeshcatServer, send_scene
 
     port = free_port()
     with MeshcatServer(port) as server:
@@ -690,7 +690,7 @@ def test_server_serves_the_scene_and_stops(scene):
 
 
 def test_taken_port_is_a_clear_error(tmp_path):
-    from hydromanip.viewer import MeshcatServer
+    from hydromanip.viz.viewer import MeshcatServer
 
     with socket.socket() as busy:
         busy.bind(("", 0))
@@ -705,7 +705,7 @@ def test_taken_port_is_a_clear_error(tmp_path):
 
 
 def test_dead_or_foreign_server_is_a_clear_error_not_a_hang():
-    from hydromanip.viewer import MeshcatClient
+    from hydromanip.viz.viewer import MeshcatClient
 
     t0 = time.monotonic()
     with pytest.raises(ViewerError, match=r"no Meshcat server answers at tcp://127.0.0.1:\d+"):
@@ -721,7 +721,7 @@ def test_dead_or_foreign_server_is_a_clear_error_not_a_hang():
 
 
 def test_server_that_dies_is_a_clear_error(scene):
-    from hydromanip.viewer import MeshcatClient, MeshcatServer
+    from hydromanip.viz.viewer import MeshcatClient, MeshcatServer
 
     with MeshcatServer(free_port()) as server:
         client = MeshcatClient(server.zmq_url, timeout=1.0)
@@ -739,7 +739,7 @@ def test_server_that_dies_is_a_clear_error(scene):
 CHILD = textwrap.dedent(
     """
     import sys, time
-    from hydromanip.viewer import MeshcatServer
+    from hydromanip.viz.viewer import MeshcatServer
     server = MeshcatServer({port})
     print(server.proc.pid, flush=True)
     # "exit" still lives 1 s, so the test sees the server up before the program ends.

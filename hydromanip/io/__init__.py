@@ -1,0 +1,1 @@
+"""Input and output: result sets and files written atomically."""

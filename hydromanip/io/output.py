@@ -1,0 +1,318 @@
+"""Writing results so that a failure never leaves a half-written file or a mixed set.
+
+- :func:`atomic_path`: one file goes to a temporary name beside it first, then is renamed.
+- :func:`result_set`: a whole run's files (CSV, JSON, figures, ...) are written into a hidden
+  staging directory beside the output directory, then moved in by renames; if anything fails
+  (disk full, Ctrl-C, an error) before the last rename, the output directory is exactly as it
+  was, and a failure while moving in rolls back the renames already done.
+- :func:`check_writable`: an early check that ``--out`` can be written, which creates nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno as errno_codes
+import json
+import os
+import shutil
+import signal
+import tempfile
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+from hydromanip.errors import OutputError
+
+#: The list of the files of the last complete set, kept in the output directory, so that the
+#: next run can remove the files it no longer writes (e.g. a figure that no longer applies).
+MANIFEST = ".hydromanip-files.json"
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it, then restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or exc.__class__.__name__
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is untouched,
+    so a reader never sees a half-written file and earlier results survive.
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write to {path.parent}: {_reason(exc)}; choose a writable --out directory",
+            path=str(path.parent),
+            errno=exc.errno,
+        ) from exc
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes it private (0600)
+        os.replace(tmp_path, path)
+    except OSError as exc:
+        tmp_path.unlink(missing_ok=True)
+        raise OutputError(
+            f"cannot write {path}: {_reason(exc)}; free space or choose another --out directory",
+            path=str(path),
+            errno=exc.errno,
+        ) from exc
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def check_writable(out: str | os.PathLike) -> None:
+    """Raise OutputError now if directory ``out`` could not be created or written; create nothing.
+
+    Checks that ``out`` is a directory or can be made one: its nearest existing ancestor is a
+    directory, writable by this process.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(
+            f"--out {out} is a file, not a directory; choose a directory for the results",
+            path=str(out),
+            errno=errno_codes.ENOTDIR,
+        )
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    # Path.exists() is False under a regular file (ENOTDIR): walk up to the real ancestor.
+    if probe.exists() and not probe.is_dir():
+        raise OutputError(
+            f"cannot create the output directory {out}: {probe} is a file, not a directory; "
+            "choose a writable --out directory",
+            path=str(out),
+            errno=errno_codes.ENOTDIR,
+        )
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(
+            f"cannot write to {out}: permission denied on {probe}; choose a writable --out "
+            "directory",
+            path=str(out),
+            errno=errno_codes.EACCES,
+        )
+
+
+def _files(root: Path) -> list[str]:
+    """Relative paths (POSIX) of the regular files under ``root``, sorted."""
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+
+
+def _previous_files(out: Path) -> list[str]:
+    try:
+        names = json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return []
+    if not isinstance(names, list):
+        return []
+    safe = []
+    for name in names:
+        if isinstance(name, str) and name and not Path(name).is_absolute() and ".." not in name:
+            safe.append(name)
+    return safe
+
+
+class _DeferInterrupt:
+    """Hold back Ctrl-C (SIGINT) while the renames run; the last one has then already happened,
+    so the run completes (it is not interrupted afterwards)."""
+
+    def __enter__(self):
+        self.old = None
+        if threading.current_thread() is threading.main_thread():
+            with contextlib.suppress(ValueError, OSError):
+                self.old = signal.signal(signal.SIGINT, lambda *_: None)
+        return self
+
+    def __exit__(self, *exc):
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+        return False
+
+
+def _commit(stage: Path, out: Path) -> None:
+    """Move every file of ``stage`` into ``out`` by renames; all or nothing."""
+    new = [name for name in _files(stage) if name != MANIFEST]
+    stale = [name for name in _previous_files(out) if name not in new]
+    (stage / MANIFEST).write_text(json.dumps(new, indent=1) + "\n")
+    backup = Path(tempfile.mkdtemp(prefix=".previous.", dir=stage))
+    done: list[tuple[str, str]] = []  # (action, name), to undo in reverse order
+    created_out = not out.exists()
+    with _DeferInterrupt():
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for name in [*new, MANIFEST]:
+                target, keep = out / name, backup / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                had = target.is_file()
+                if had:
+                    keep.parent.mkdir(parents=True, exist_ok=True)
+                    try:
+                        os.link(target, keep)  # a second name: the old file stays readable
+                    except OSError:
+                        shutil.copy2(target, keep)
+                os.replace(stage / name, target)
+                done.append(("replaced" if had else "added", name))
+            for name in stale:
+                target, keep = out / name, backup / name
+                if target.is_file():
+                    keep.parent.mkdir(parents=True, exist_ok=True)
+                    os.replace(target, keep)
+                    done.append(("removed", name))
+        except BaseException:
+            for action, name in reversed(done):
+                with contextlib.suppress(OSError):
+                    if action == "added":
+                        (out / name).unlink()
+                    else:
+                        os.replace(backup / name, out / name)
+            if created_out and not _files(out):
+                shutil.rmtree(out, ignore_errors=True)
+            raise
+
+
+@contextlib.contextmanager
+def result_set(out: str | os.PathLike) -> Iterator[Path]:
+    """Yield a staging directory; when the block ends, its files become the set in ``out``.
+
+    Write every file of a run under the yielded directory (same relative names as in ``out``).
+    On success they are moved into ``out`` (each by an atomic rename; files listed by the previous
+    set but not written now are removed); if the block raises, or the moving fails, ``out`` is
+    left exactly as it was. Files in ``out`` that no run wrote are never touched.
+
+    Raises:
+        OutputError: If ``out`` cannot be written (not a directory, no permission, disk full),
+            naming the file in ``out``, with ``errno`` set.
+    """
+    out = Path(out)
+    check_writable(out)
+    missing = []
+    probe = out.parent
+    while not probe.exists():
+        missing.append(probe)
+        probe = probe.parent
+    try:
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            stage = Path(
+                tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
+            )
+        except OSError:
+            if not out.is_dir():
+                raise
+            # the parent is read-only but out is writable: stage inside out (same filesystem)
+            stage = Path(tempfile.mkdtemp(prefix=".staging.", suffix=".partial", dir=out))
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write to {out}: {_reason(exc)}; choose a writable --out directory",
+            path=str(out),
+            errno=exc.errno,
+        ) from exc
+    ok = False
+    try:
+        try:
+            yield stage
+            _commit(stage, out)
+            ok = True
+        except OutputError as exc:
+            raise OutputError(
+                f"{str(exc).replace(str(stage), str(out))}; the previous results in {out} are "
+                "unchanged",
+                path=exc.path.replace(str(stage), str(out)),
+                errno=exc.errno,
+            ) from exc
+        except OSError as exc:
+            name = exc.filename if isinstance(exc.filename, str) else str(out)
+            raise OutputError(
+                f"cannot write {name.replace(str(stage), str(out))}: {_reason(exc)}; free space "
+                f"or choose another --out directory; the previous results in {out} are unchanged",
+                path=str(out),
+                errno=exc.errno,
+            ) from exc
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+        if not ok:
+            for directory in missing:  # the parents made for the staging directory only
+                with contextlib.suppress(OSError):
+                    directory.rmdir()
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically and return the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)
+
+
+def write_timeseries(path: str | os.PathLike, columns: dict) -> Path:
+    """Write columns (name -> (N,) array) as CSV with a header row, full float precision."""
+    import numpy as np
+
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
+    with atomic_path(path) as tmp:
+        np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    return Path(path)
+
+
+def read_timeseries(path: str | os.PathLike) -> dict:
+    """Read a CSV written by :func:`write_timeseries` back into name -> array."""
+    import numpy as np
+
+    path = Path(path)
+    try:
+        header = path.read_text().split("\n", 1)[0].split(",")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise OutputError(f"cannot read {path}: {exc}; rerun the analysis") from exc
+    return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def write_json(path: str | os.PathLike, obj: object) -> Path:
+    """Write ``obj`` as indented JSON (no NaN allowed) atomically."""
+    return write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
+
+
+def json_safe(obj):
+    """``obj`` as plain JSON: numpy scalars as Python numbers, tuples as lists, dict keys as
+    strings, and every non-finite float as None (null; e.g. an unlimited joint's margins)."""
+    import math
+
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def make_dir(path: str | os.PathLike) -> Path:
+    """Create the directory ``path`` (and its parents) or raise a one-line OutputError."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot create {path}: {exc.strerror}; choose a writable --out directory"
+        ) from exc
+    return path

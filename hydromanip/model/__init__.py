@@ -1,0 +1,1 @@
+"""The model layer: the robot description, the actuators TOML and the Arm."""

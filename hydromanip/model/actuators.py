@@ -1,0 +1,319 @@
+"""The actuators TOML: what drives each joint, and the hydraulic circuit.
+
+A file holds one ``[circuit]`` table and one ``[[actuators]]`` entry per driven joint::
+
+    [circuit]
+    supply_pressure = 7.2e6   # p_s [Pa]
+    tank_pressure = 0.0       # p_t [Pa]
+    density = 847.16          # rho [kg/m^3]
+    port_diameter = 0.0127    # [m]
+
+    [[actuators]]
+    joint = "joint2"
+    kind = "cylinder"
+    base = { frame = "cyl2_base_pin" }                # or { link = "link1", xyz = [x, y, z] }
+    rod = { link = "link2", xyz = [0.5387, 0.06, 0] }
+    cap_area = 3.167e-3       # A_A, bore side [m^2]
+    annulus_area = 2.6603e-3  # A_B, rod side [m^2]
+    stroke = 0.15875          # [m]
+    closed_length = 0.52      # fully retracted pin-to-pin length [m]
+
+    [[actuators]]
+    joint = "wrist"
+    kind = "rotary"
+    displacement = 2.0e-5     # [m^3/rad]
+
+    [task]                    # optional: the arm's default circle
+    center = [0.8, 0.0, 0.0]  # [m]
+    radius = 0.08             # [m]
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hydromanip.errors import ConfigError, TOMLSyntaxError, UnknownKeyError, closest
+
+_CIRCUIT_KEYS = ("supply_pressure", "tank_pressure", "density", "port_diameter")
+_CYLINDER_KEYS = (
+    "joint",
+    "kind",
+    "base",
+    "rod",
+    "cap_area",
+    "annulus_area",
+    "stroke",
+    "closed_length",
+)
+_ROTARY_KEYS = ("joint", "kind", "displacement")
+_PIN_KEYS = ("frame", "link", "xyz")
+
+
+@dataclass(frozen=True)
+class Circuit:
+    """The supply side of the circuit (paper Table 4).
+
+    Attributes:
+        supply_pressure: Constant pump pressure p_s [Pa].
+        tank_pressure: Return pressure p_t [Pa].
+        density: Oil density rho [kg/m^3].
+        port_diameter: Diameter of each cylinder port [m] (the paper gives none; 1/2 inch).
+    """
+
+    supply_pressure: float = 7.2e6
+    tank_pressure: float = 0.0
+    density: float = 847.16
+    port_diameter: float = 0.0127
+
+    @property
+    def port_area(self) -> float:
+        """Port cross-section pi d^2 / 4 [m^2]."""
+        return math.pi * self.port_diameter**2 / 4.0
+
+
+@dataclass(frozen=True)
+class PinPoint:
+    """A cylinder pin: an existing frame, or a point ``xyz`` [m] fixed in ``link``."""
+
+    frame: str | None = None
+    link: str | None = None
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A single-rod double-acting cylinder between two pins.
+
+    Attributes:
+        joint: Name of the joint it drives (the virtual-work pairing, eq. 15).
+        base: Pin on the barrel side.
+        rod: Pin on the rod side.
+        cap_area: Bore-side piston area A_A [m^2].
+        annulus_area: Rod-side annulus area A_B [m^2].
+        stroke: Stroke [m].
+        closed_length: Pin-to-pin length when fully retracted [m].
+    """
+
+    joint: str
+    base: PinPoint
+    rod: PinPoint
+    cap_area: float
+    annulus_area: float
+    stroke: float
+    closed_length: float
+
+
+@dataclass(frozen=True)
+class Rotary:
+    """A rotary hydraulic actuator (vane or gear motor) on a joint.
+
+    Attributes:
+        joint: Name of the joint it drives.
+        displacement: Volume per radian [m^3/rad].
+        nominal: True when it was filled in by default for a joint the file did not name.
+    """
+
+    joint: str
+    displacement: float
+    nominal: bool = False
+
+
+Actuator = Cylinder | Rotary
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """The parsed actuators file."""
+
+    circuit: Circuit = field(default_factory=Circuit)
+    actuators: tuple[Actuator, ...] = ()
+    source: str = "<defaults>"
+    #: The arm's default circle from the optional ``[task]`` table: centre [m] and radius [m]
+    #: (None: not given; the command line places the circle in the workspace).
+    task_center: tuple[float, float, float] | None = None
+    task_radius: float | None = None
+
+
+def _number(table: dict, key: str, where: str, *, positive: bool = True) -> float:
+    if key not in table:
+        raise ConfigError(f"{where}: missing key {key!r}; add it (SI units)")
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where}: {key} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: {key} = {value} is not finite; give a finite number")
+    if positive and value <= 0:
+        raise ConfigError(f"{where}: {key} must be > 0, got {value}")
+    return value
+
+
+def _check_keys(table: object, allowed: tuple[str, ...], where: str) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table of {', '.join(allowed)}, got {table!r}")
+    for key in table:
+        if key not in allowed:
+            raise UnknownKeyError(
+                f"{where}: unknown key {key!r}{closest(key, allowed)}; "
+                f"valid keys: {', '.join(allowed)}",
+                key,
+                allowed,
+            )
+
+
+def _name(table: dict, key: str, where: str) -> str:
+    value = table[key]
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(
+            f'{where}: {key} must be a name in quotes, like {key} = "...", got {value!r}'
+        )
+    return value
+
+
+def _pin(table: object, where: str) -> PinPoint:
+    if not isinstance(table, dict):
+        raise ConfigError(f'{where}: expected a table like {{ frame = "name" }}, got {table!r}')
+    _check_keys(table, _PIN_KEYS, where)
+    if ("frame" in table) == ("link" in table):
+        raise ConfigError(f"{where}: give exactly one of 'frame' or 'link' (with 'xyz')")
+    if "frame" in table:
+        if "xyz" in table:
+            raise ConfigError(f"{where}: 'xyz' goes with 'link', not with 'frame'")
+        return PinPoint(frame=_name(table, "frame", where))
+    xyz = table.get("xyz", [0.0, 0.0, 0.0])
+    if not isinstance(xyz, list) or len(xyz) != 3:
+        raise ConfigError(f"{where}: xyz must be a list of 3 numbers [m], got {xyz!r}")
+    point = tuple(
+        _number(dict(enumerate(xyz)), i, f"{where}.xyz", positive=False) for i in range(3)
+    )
+    return PinPoint(link=_name(table, "link", where), xyz=point)
+
+
+def _circuit(table: dict, where: str) -> Circuit:
+    _check_keys(table, _CIRCUIT_KEYS, where)
+    defaults = Circuit()
+    values = {
+        key: _number(table, key, where, positive=key != "tank_pressure")
+        if key in table
+        else getattr(defaults, key)
+        for key in _CIRCUIT_KEYS
+    }
+    circuit = Circuit(**values)
+    if circuit.supply_pressure <= circuit.tank_pressure:
+        raise ConfigError(
+            f"{where}: supply_pressure ({circuit.supply_pressure} Pa) must exceed "
+            f"tank_pressure ({circuit.tank_pressure} Pa)"
+        )
+    if circuit.tank_pressure < 0:
+        raise ConfigError(f"{where}: tank_pressure must be >= 0 Pa, got {circuit.tank_pressure}")
+    return circuit
+
+
+def _actuator(table: object, where: str, circuit: Circuit) -> Actuator:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table, got {table!r}")
+    kind = table.get("kind", "cylinder")
+    if "joint" not in table:
+        raise ConfigError(f"{where}: missing key 'joint'; name the joint this actuator drives")
+    joint = _name(table, "joint", where)
+    if kind == "rotary":
+        _check_keys(table, _ROTARY_KEYS, where)
+        return Rotary(joint=joint, displacement=_number(table, "displacement", where))
+    if kind != "cylinder":
+        hint = closest(kind, ("cylinder", "rotary")) if isinstance(kind, str) else ""
+        raise ConfigError(f"{where}: kind {kind!r} is not one of: cylinder, rotary{hint}")
+    _check_keys(table, _CYLINDER_KEYS, where)
+    for key in ("base", "rod"):
+        if key not in table:
+            raise ConfigError(f"{where}: missing key {key!r}; give the {key} pin")
+    cyl = Cylinder(
+        joint=joint,
+        base=_pin(table["base"], f"{where}.base"),
+        rod=_pin(table["rod"], f"{where}.rod"),
+        cap_area=_number(table, "cap_area", where),
+        annulus_area=_number(table, "annulus_area", where),
+        stroke=_number(table, "stroke", where),
+        closed_length=_number(table, "closed_length", where),
+    )
+    if cyl.annulus_area >= cyl.cap_area:
+        raise ConfigError(
+            f"{where}: annulus_area ({cyl.annulus_area} m^2) must be smaller than "
+            f"cap_area ({cyl.cap_area} m^2): the rod takes up part of the piston"
+        )
+    if circuit.port_area >= cyl.annulus_area:
+        raise ConfigError(
+            f"{where}: the port area ({circuit.port_area:.4g} m^2, from port_diameter) must be "
+            f"smaller than the piston areas; reduce [circuit] port_diameter"
+        )
+    return cyl
+
+
+def _task(table: object, where: str) -> tuple[tuple[float, float, float] | None, float | None]:
+    """The optional ``[task]`` table: ``center = [x, y, z]`` [m] and ``radius`` [m]."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table with center and radius")
+    _check_keys(table, ("center", "radius"), where)
+    center = None
+    if "center" in table:
+        xyz = table["center"]
+        if not isinstance(xyz, list) or len(xyz) != 3:
+            raise ConfigError(f"{where}: center must be a list of 3 numbers [m], got {xyz!r}")
+        values = dict(enumerate(xyz))
+        center = tuple(_number(values, i, f"{where}.center", positive=False) for i in range(3))
+    radius = _number(table, "radius", where) if "radius" in table else None
+    return center, radius
+
+
+def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
+    """Parse the text of an actuators TOML file.
+
+    Raises:
+        ConfigError: On a syntax error (with its line), an unknown key (with the closest valid
+            one), a non-positive area or stroke, a rod area not below the cap area, or a supply
+            pressure not above the tank pressure.
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        found = re.search(r"at line (\d+), column (\d+)", str(exc))
+        line, column = (int(found[1]), int(found[2])) if found else (0, 0)
+        raise TOMLSyntaxError(
+            f"{source}: TOML syntax error: {exc}; fix the file there", source, line, column
+        ) from None
+    _check_keys(data, ("circuit", "actuators", "task"), source)
+    circuit = _circuit(data.get("circuit", {}), f"{source} [circuit]")
+    center, radius = _task(data.get("task", {}), f"{source} [task]")
+    entries = data.get("actuators", [])
+    if not isinstance(entries, list):
+        raise ConfigError(f"{source}: 'actuators' must be an array of tables ([[actuators]])")
+    actuators = tuple(
+        _actuator(entry, f"{source} [[actuators]] #{i + 1}", circuit)
+        for i, entry in enumerate(entries)
+    )
+    joints = [a.joint for a in actuators]
+    for name in joints:
+        if joints.count(name) > 1:
+            raise ConfigError(f"{source}: joint {name!r} has more than one actuator; keep one")
+    return ActuatorConfig(
+        circuit=circuit,
+        actuators=actuators,
+        source=source,
+        task_center=center,
+        task_radius=radius,
+    )
+
+
+def load_actuators(path: str | Path) -> ActuatorConfig:
+    """Read and parse an actuators TOML file (see the module docstring for the format)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError as exc:
+        raise ConfigError(f"actuators file {path} does not exist; check --actuators") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read actuators file {path}: {exc}") from exc
+    return parse_actuators(text, source=str(path))

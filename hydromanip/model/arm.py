@@ -1,0 +1,224 @@
+"""The arm as the analysis sees it: a robot model with an actuator on every joint."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from hydromanip.errors import ConfigError, FrameNotFoundError, RobotError
+from hydromanip.model.actuators import ActuatorConfig, Circuit, Cylinder, PinPoint, Rotary
+from hydromanip.model.robot import Robot, frame_id
+
+#: Displacement of a default rotary actuator when the URDF gives no effort limit [m^3/rad].
+FALLBACK_DISPLACEMENT = 1.0e-5
+
+
+@dataclass(frozen=True)
+class Arm:
+    """A robot, its actuators in joint order, and the circuit.
+
+    Every actuator is treated as a generalised cylinder with length L(q) and moment-arm row
+    dL/dq. A rotary actuator on joint j has L = q_j [rad], dL/dq = e_j, both chamber areas equal
+    to its displacement [m^3/rad], and no Bernoulli term (it has no piston).
+
+    Attributes:
+        robot: The model, with a frame added for every pin given as link plus xyz.
+        actuators: One per moving joint, in model order.
+        circuit: Supply and tank pressure, oil density, port size.
+        joint_v: Velocity index of the joint each actuator drives, shape (n,).
+        is_cylinder: Mask of the linear actuators, shape (n,).
+        base_ids: Pinocchio frame id of each cylinder's base pin (-1 for rotary), shape (n,).
+        rod_ids: Frame id of each rod pin (-1 for rotary), shape (n,).
+        cap_area: A_A [m^2] (displacement [m^3/rad] for rotary), shape (n,).
+        annulus_area: A_B [m^2] (displacement for rotary), shape (n,).
+        stroke: Stroke [m] (joint range [rad] for rotary), shape (n,).
+        closed_length: Retracted length [m] (lower joint limit [rad] for rotary), shape (n,).
+        lower: Lower joint limits [rad or m], shape (nq,); -inf where the URDF gives no range.
+        upper: Upper joint limits, shape (nq,); +inf where the URDF gives no range.
+        data: Pinocchio scratch data for ``robot.model``, reused by every evaluation.
+    """
+
+    robot: Robot
+    actuators: tuple[Cylinder | Rotary, ...]
+    circuit: Circuit
+    joint_v: np.ndarray
+    is_cylinder: np.ndarray
+    base_ids: np.ndarray
+    rod_ids: np.ndarray
+    cap_area: np.ndarray
+    annulus_area: np.ndarray
+    stroke: np.ndarray
+    closed_length: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    data: pin.Data
+
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio model."""
+        return self.robot.model
+
+    @property
+    def n(self) -> int:
+        """Number of actuators (= moving joints)."""
+        return len(self.actuators)
+
+    @property
+    def bernoulli(self) -> tuple[np.ndarray, np.ndarray]:
+        """K_b for flow into the cap side and into the rod side [Pa s^2/m^2] (eqs. 8-11).
+
+        K_b = rho (A_pist^2 - A_port^2) / (2 A_port^2), zero for rotary actuators.
+        """
+        rho, port = self.circuit.density, self.circuit.port_area
+        kb = [rho * (a**2 - port**2) / (2 * port**2) for a in (self.cap_area, self.annulus_area)]
+        return tuple(np.where(self.is_cylinder, k, 0.0) for k in kb)
+
+
+def _pin_frame(model: pin.Model, pin_point: PinPoint, name: str, where: str) -> int:
+    if pin_point.frame is not None:
+        return frame_id(model, pin_point.frame, what=f"{where}: frame")
+    link = pin_point.link
+    parent = model.frames[frame_id(model, link, what=f"{where}: link", kind=pin.FrameType.BODY)]
+    placement = parent.placement * pin.SE3(np.eye(3), np.asarray(pin_point.xyz, dtype=float))
+    frame = pin.Frame(name, parent.parentJoint, placement, pin.FrameType.OP_FRAME)
+    return model.addFrame(frame)
+
+
+def add_payload(model: pin.Model, frame: str, mass: float) -> None:
+    """Add a point mass [kg] at ``frame`` to ``model`` (in place)."""
+    f = model.frames[frame_id(model, frame, what="payload frame")]
+    model.inertias[f.parentJoint] += pin.Inertia(mass, f.placement.translation, np.zeros((3, 3)))
+
+
+def _default_rotary(robot: Robot, joint: str, circuit: Circuit) -> Rotary:
+    """A nominal rotary actuator: its URDF effort limit is reached at the supply pressure."""
+    model = robot.model
+    effort = float(model.effortLimit[model.joints[model.getJointId(joint)].idx_v])
+    dp = circuit.supply_pressure - circuit.tank_pressure
+    ok = np.isfinite(effort) and 0 < effort < 1e12
+    return Rotary(
+        joint=joint, displacement=effort / dp if ok else FALLBACK_DISPLACEMENT, nominal=True
+    )
+
+
+def _reference_configuration(model: pin.Model) -> np.ndarray:
+    """Mid-range of each limited joint, 0 elsewhere: where off-chain joints are locked."""
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    finite = np.isfinite(lo) & np.isfinite(hi) & (lo < hi)
+    return np.where(finite, (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)) / 2, 0.0)
+
+
+def urdf_configuration(arm: Arm, q: np.ndarray, urdf_model: pin.Model) -> np.ndarray:
+    """Configurations ``q`` (N, nq) of the arm's model as configurations of ``urdf_model``, the
+    model of its full URDF, whose off-chain joints are at their locked values."""
+    out = np.tile(_reference_configuration(urdf_model), (len(q), 1))
+    model = arm.model
+    for j in range(1, model.njoints):
+        jf = urdf_model.getJointId(model.names[j])
+        src, dst, nq = model.joints[j].idx_q, urdf_model.joints[jf].idx_q, model.joints[j].nq
+        out[:, dst : dst + nq] = q[:, src : src + nq]
+    return out
+
+
+def _lock_off_chain_joints(robot: Robot) -> pin.Model:
+    """A copy of the model with the joints that cannot move the end effector (those off its
+    kinematic chain, e.g. the other finger of a gripper) locked at mid-range."""
+    model = robot.model
+    support = set(model.supports[model.frames[robot.ee_id].parentJoint])
+    locked = [j for j in range(1, model.njoints) if j not in support]
+    if not locked:
+        return pin.Model(model)
+    q_ref = _reference_configuration(model)
+    names = ", ".join(model.names[j] for j in locked)
+    warnings.warn(
+        f"joint(s) {names} do not move the end effector {robot.ee_frame!r}: locked at mid-range",
+        stacklevel=3,
+    )
+    return pin.buildReducedModel(model, locked, q_ref)
+
+
+def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm:
+    """Pair each moving joint of ``robot`` with its actuator from ``config``.
+
+    ``payload`` [kg] is a point mass added at the end-effector frame.
+
+    Joints the file does not name get a nominal rotary actuator (see :func:`_default_rotary`)
+    and a warning that their power figures are nominal.
+
+    Raises:
+        ConfigError: A joint in the file that the model does not have, or a multi-DOF joint.
+        FrameNotFoundError: A pin frame or link that does not exist (lists those that do).
+    """
+    all_joints = robot.joint_names
+    model = _lock_off_chain_joints(robot)
+    if not (np.isfinite(payload) and payload >= 0):
+        raise ConfigError(f"payload must be a finite mass >= 0 kg, got {payload}")
+    if payload:
+        add_payload(model, robot.ee_frame, payload)
+    robot = Robot(model, robot.urdf, robot.source, robot.ee_frame, robot.package_dirs)
+    joints = robot.joint_names
+    by_joint = {a.joint: a for a in config.actuators}
+    for name in list(by_joint):
+        if name in all_joints and name not in joints:
+            del by_joint[name]  # locked off the end effector's chain (warned above)
+        elif name not in joints:
+            raise FrameNotFoundError(name, joints, what=f"{config.source}: joint")
+    for name in joints:
+        jmodel = model.joints[model.getJointId(name)]
+        if jmodel.nv != 1:
+            raise RobotError(
+                f"joint {name!r} has {jmodel.nv} degrees of freedom; only 1-DOF joints "
+                "(revolute, prismatic, continuous) can carry an actuator"
+            )
+    missing = [j for j in joints if j not in by_joint]
+    if missing:
+        warnings.warn(
+            f"no actuator given for joint(s) {', '.join(missing)}: using nominal rotary "
+            "actuators sized to the URDF effort limit at supply pressure; their power figures "
+            "are nominal",
+            stacklevel=2,
+        )
+    acts = tuple(by_joint.get(j) or _default_rotary(robot, j, config.circuit) for j in joints)
+    n = len(acts)
+    cols = {k: np.zeros(n) for k in ("cap", "ann", "stroke", "closed")}
+    base_ids = -np.ones(n, dtype=int)
+    rod_ids = -np.ones(n, dtype=int)
+    joint_v = np.array([model.joints[model.getJointId(j)].idx_v for j in joints])
+    joint_q = np.array([model.joints[model.getJointId(j)].idx_q for j in joints])
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    # A URDF without a <limit> range (continuous joints, or lower = upper = 0) has no limits.
+    unlimited = lower >= upper
+    lower[unlimited], upper[unlimited] = -np.inf, np.inf
+    for i, act in enumerate(acts):
+        if isinstance(act, Cylinder):
+            where = f"{config.source} actuator of {act.joint}"
+            base_ids[i] = _pin_frame(model, act.base, f"{act.joint}_base_pin", where)
+            rod_ids[i] = _pin_frame(model, act.rod, f"{act.joint}_rod_pin", where)
+            if base_ids[i] == rod_ids[i]:
+                raise ConfigError(f"{where}: base and rod pins are the same frame")
+            cols["cap"][i], cols["ann"][i] = act.cap_area, act.annulus_area
+            cols["stroke"][i], cols["closed"][i] = act.stroke, act.closed_length
+        else:
+            lo, hi = lower[joint_q[i]], upper[joint_q[i]]
+            cols["cap"][i] = cols["ann"][i] = act.displacement
+            span = hi - lo if np.isfinite(hi - lo) else 2 * np.pi
+            cols["stroke"][i], cols["closed"][i] = span, lo if np.isfinite(lo) else -np.pi
+    return Arm(
+        robot=robot,
+        actuators=acts,
+        circuit=config.circuit,
+        joint_v=joint_v,
+        is_cylinder=np.array([isinstance(a, Cylinder) for a in acts]),
+        base_ids=base_ids,
+        rod_ids=rod_ids,
+        cap_area=cols["cap"],
+        annulus_area=cols["ann"],
+        stroke=cols["stroke"],
+        closed_length=cols["closed"],
+        lower=lower,
+        upper=upper,
+        data=model.createData(),
+    )

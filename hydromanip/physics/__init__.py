@@ -1,0 +1,1 @@
+"""The physics layer: trajectory and IK, kinematics, dynamics, hydraulics, measures, feasibility."""

@@ -1,0 +1,736 @@
+"""The task path (a circle) and the joint motion that follows it by resolved-rate IK with RK4."""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from eigenpy import PartialPivLU
+
+from hydromanip._chunks import chunks
+from hydromanip.errors import ConfigError, TrajectoryError
+from hydromanip.model.arm import Arm
+from hydromanip.physics.batch import add, as_array, mul, point_bias_acceleration
+from hydromanip.physics.kinematics import chain_of
+
+
+def _finite_vector(value, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,):
+        raise ConfigError(f"{name}: expected shape (3,), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name}: {arr.tolist()} is not finite; give finite numbers")
+    return arr
+
+
+def _positive(value: float, name: str, unit: str) -> None:
+    if not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{name} must be a finite number > 0 {unit}, got {value}")
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circular end-effector path, travelled counter-clockwise about ``normal``.
+
+    Attributes:
+        center: Centre [m].
+        radius: Radius [m].
+        normal: Normal of the circle's plane (any length); default vertical, a horizontal circle.
+        period: Time per lap [s].
+        laps: Number of laps (whole laps, so energies per lap are exact).
+        rate: Sampling rate [Hz] (the paper: 500 Hz, 2 ms).
+    """
+
+    center: tuple[float, float, float] = (0.80, 0.0, 0.0)
+    radius: float = 0.08
+    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    period: float = 4.0
+    laps: int = 2
+    rate: float = 500.0
+
+    def __post_init__(self):
+        _finite_vector(self.center, "center")
+        n = _finite_vector(self.normal, "normal")
+        if np.linalg.norm(n) == 0:
+            raise ConfigError(
+                "normal must not be the zero vector; e.g. 0 0 1 for a horizontal circle"
+            )
+        _positive(self.radius, "radius", "[m]")
+        _positive(self.period, "period", "[s]")
+        _positive(self.rate, "rate", "[Hz]")
+        laps = self.laps
+        if isinstance(laps, bool) or not math.isfinite(laps) or int(laps) != laps or laps < 1:
+            raise ConfigError(f"laps must be a whole number >= 1, got {self.laps}")
+        if self.samples_per_lap < 4:
+            raise ConfigError(
+                f"rate {self.rate} Hz gives < 4 samples per {self.period} s lap; raise --rate"
+            )
+
+    @property
+    def samples_per_lap(self) -> int:
+        """Samples in one lap (period x rate, rounded)."""
+        return round(self.period * self.rate)
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray]:
+        """Orthonormal in-plane axes (e1, e2) with e1 x e2 along the normal; e1 is the world x
+        axis projected on the plane (y if the normal is along x)."""
+        n = np.asarray(self.normal, float) / np.linalg.norm(self.normal)
+        a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = a - (a @ n) * n
+        e1 /= np.linalg.norm(e1)
+        return e1, np.cross(n, e1)
+
+    def times(self) -> np.ndarray:
+        """Sample times [s]: laps x samples_per_lap, the end point excluded (it is the start)."""
+        return np.arange(self.laps * self.samples_per_lap) / self.rate
+
+    def reference(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position [m], velocity [m/s] and acceleration [m/s^2] of the path at times ``t``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        w = 2 * math.pi / self.period
+        e1, e2 = self.basis()
+        c, s = np.cos(w * t)[:, None], np.sin(w * t)[:, None]
+        r = self.radius
+        x = np.asarray(self.center) + r * (c * e1 + s * e2)
+        dx = r * w * (-s * e1 + c * e2)
+        ddx = -(w**2) * r * (c * e1 + s * e2)
+        return x, dx, ddx
+
+
+@dataclass(frozen=True)
+class Task:
+    """The task space: which rows of the end effector's 6D velocity the path prescribes.
+
+    Attributes:
+        axes: Letters from x y z rx ry rz, e.g. "xyz" (position, the default), "xz" (a planar
+            arm moving in the x-z plane) or "xyzrxryrz" (full 6D: the orientation is held at
+            its initial value while the position follows the path).
+        length_scale: L [m] that turns the angular rows into velocities (L omega, [m/s]) so that
+            6D measures mix commensurate units; 1 m by default.
+    """
+
+    axes: str = "xyz"
+    length_scale: float = 1.0
+
+    def __post_init__(self):
+        _positive(self.length_scale, "length_scale", "[m]")
+        if len(set(self.rows)) != len(self.rows):
+            raise ConfigError(f"task axes {self.axes!r} repeat an axis")
+
+    @property
+    def rows(self) -> tuple[int, ...]:
+        """Rows of the LOCAL_WORLD_ALIGNED 6D frame Jacobian, in the order given."""
+        from hydromanip.physics.kinematics import task_rows
+
+        return task_rows(self.axes)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Row scale: 1 for linear rows, length_scale for angular rows."""
+        return np.array([1.0 if r < 3 else self.length_scale for r in self.rows])
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """Joint motion along the path.
+
+    Attributes:
+        t: Sample times [s], shape (N,).
+        q: Joint positions [rad], shape (N, nq).
+        dq: Joint velocities [rad/s], shape (N, nv).
+        ddq: Joint accelerations [rad/s^2], shape (N, nv), analytic (not finite differences).
+        x_ref: Reference position [m], shape (N, 3).
+        dx_ref: Reference velocity [m/s], shape (N, 3).
+        task: The task space followed.
+        damped: Samples where the rate solve was damped near a singularity, shape (N,).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    x_ref: np.ndarray
+    dx_ref: np.ndarray
+    task: Task = Task()
+    damped: np.ndarray | None = None
+
+
+#: Below this estimate of sigma_min / sigma_max of J the rate solve switches from LU to damped
+#: least squares.
+_DAMP_BELOW = 1e-4
+#: Largest damping lambda of the damped least squares, relative to the largest singular value.
+_DAMPING = 1e-3
+#: Null-space posture gain [1/s] of a redundant arm (pulls joints toward mid-range).
+_POSTURE_GAIN = 5.0
+
+#: Unrecorded laps at most, and the change of q over a lap [rad] that ends them.
+_WARMUP_LAPS, _PERIODIC_TOL = 30, 1e-10
+
+
+class _RateSolver:
+    """dq from J dq = b: LU for a well-conditioned square J; otherwise damped least squares
+    (the damping grows as the smallest singular value falls, Maciejewski & Klein) with, for a
+    redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null space."""
+
+    def __init__(self, arm: Arm, redundant: bool):
+        finite, self.mid, _ = _limits(arm)
+        self.finite = finite if redundant and arm.model.nq == arm.model.nv else None
+        self.damped = False
+
+    def posture(self, q: np.ndarray) -> np.ndarray | None:
+        """The null-space preference k (q_mid - q) of a redundant arm (None: no preference)."""
+        if self.finite is None:
+            return None
+        return _POSTURE_GAIN * np.where(self.finite, self.mid - q, 0.0)
+
+    def __call__(self, J: np.ndarray, b: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """Solve J dq = b; for m < n add the projection of ``z`` on the null space of J."""
+        m, n = J.shape
+        if m == n:
+            # Eigen's LU (eigenpy: Pinocchio's bindings), 2.2 us a call against LAPACK gesv's
+            # 0.8 us through scipy, whose import costs a run ~0.3 s (scipy 1.17's array API)
+            lu = PartialPivLU(J)
+            U = lu.matrixLU()
+            # The last pivot of partial-pivoting LU against the first: a cheap estimate of
+            # sigma_min / sigma_max (exact for triangular J, within a few x otherwise).
+            if abs(U.item(-1)) > _DAMP_BELOW * abs(U.item(0)):
+                self.damped = False
+                return lu.solve(b)
+        U, s, Vt = np.linalg.svd(J, full_matrices=False)
+        self.damped = bool(m == n or s[-1] < _DAMP_BELOW * max(s[0], 1e-300))
+        lam2 = (_DAMPING * s[0]) ** 2 if self.damped else 0.0
+        dq = Vt.T @ ((s / (s**2 + lam2)) * (U.T @ b))
+        if m < n and z is not None:
+            dq += z - Vt.T @ (Vt @ z)
+        return dq
+
+
+class _EndEffector:
+    """Position [m], rotation and 6D LOCAL_WORLD_ALIGNED Jacobian of the end effector."""
+
+    def __init__(self, arm: Arm):
+        self.model, self.data = arm.model, arm.data
+        self.fid = arm.robot.ee_id
+        self.frame = self.model.frames[self.fid]
+
+    def __call__(self, q: np.ndarray, rotation: bool = True):
+        """(x, R, J); R is None unless ``rotation``."""
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, _LWA)
+        # the frame's placement from its joint's (computed above): one call, no SE3 product
+        oMf = pin.updateFramePlacement(self.model, self.data, self.fid)
+        return oMf.translation, (oMf.rotation if rotation else None), J
+
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds):
+    """Closest approach of the end effector to ``x`` within the joint limits: (distance [m], q)."""
+    from scipy.optimize import least_squares  # ~0.1 s to import; most runs never need it
+
+    ee = _EndEffector(arm)
+    target = np.asarray(x, float)[pos]
+    sol = least_squares(
+        lambda q: ee(q)[0][pos] - target,
+        q0,
+        jac=lambda q: ee(q)[2][pos],
+        bounds=bounds,
+        xtol=1e-15,
+        ftol=1e-15,
+        gtol=1e-15,
+    )
+    return float(np.linalg.norm(sol.fun)), sol.x
+
+
+def _newton(arm: Arm, x: np.ndarray, q: np.ndarray, pos: list[int], bounds, iterations=8):
+    """Gauss-Newton (minimum-norm steps) from a warm start ``q``: (distance [m], q) if it puts
+    the end effector within 1e-12 m of ``x`` inside ``bounds``, else None (the caller then
+    runs the bounded least squares). ~20x cheaper than least_squares from a nearby start."""
+    ee, target = _EndEffector(arm), np.asarray(x, float)[pos]
+    for _ in range(iterations):
+        xq, _, J6 = ee(q, rotation=False)
+        r = xq[pos] - target
+        dist = float(np.linalg.norm(r))
+        if dist < 1e-12:
+            inside = np.all(q >= bounds[0]) and np.all(q <= bounds[1])
+            return (dist, q) if inside else None
+        q = pin.integrate(arm.model, q, -np.linalg.lstsq(J6[pos], r, rcond=None)[0])
+    return None
+
+
+def _limits(arm: Arm):
+    """(finite mask, mid-range (0 where unlimited), bounds for least squares) of the joints."""
+    lo, hi = arm.lower, arm.upper
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(finite, (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)) / 2, 0.0)
+    bounds = (np.where(np.isfinite(lo), lo, -np.inf), np.where(np.isfinite(hi), hi, np.inf))
+    return finite, mid, bounds
+
+
+def _closest(arm: Arm, x, rows, limited: bool, seed: int = 0, start=None):
+    """(distance [m], q) of the closest approach to ``x``: from ``start`` if given, else from
+    mid-range and then seeded random starts, within the joint limits if ``limited``.
+
+    Where the solution is isolated (as many position rows as joints) Gauss-Newton from
+    mid-range comes first; bounded least squares (scipy, imported then) where it fails."""
+    finite, mid, bounds = _limits(arm)
+    if not limited:
+        bounds = (np.full_like(mid, -np.inf), np.full_like(mid, np.inf))
+    lo, hi = arm.lower, arm.upper
+    pos = [r for r in rows if r < 3]
+    if start is not None:
+        hit = _newton(arm, x, start, pos, bounds)
+        return hit if hit is not None else _reach_error(arm, x, start, pos, bounds)
+    if len(pos) == arm.model.nv:  # an isolated solution: the one Newton finds from mid-range
+        hit = _newton(arm, x, mid, pos, bounds, iterations=50)
+        if hit is not None:
+            return hit
+    rng = np.random.default_rng(seed)
+    best = (np.inf, mid)
+    for attempt in range(12):
+        start = (
+            mid
+            if attempt == 0
+            else rng.uniform(np.where(finite, lo, -np.pi), np.where(finite, hi, np.pi))
+        )
+        best = min(best, _reach_error(arm, x, start, pos, bounds), key=lambda b: b[0])
+        if best[0] < 1e-10:
+            break
+    return best
+
+
+def initial_configuration(
+    arm: Arm, x: np.ndarray, rows=(0, 1, 2), seed: int = 0, limited: bool = True
+) -> np.ndarray:
+    """A configuration that puts the end effector at ``x`` [m], inside the joint limits if
+    ``limited``.
+
+    Gauss-Newton (where the solution is isolated) or bounded least squares (scipy) from the
+    middle of the joint ranges, then bounded least squares from seeded random starts. Raises
+    TrajectoryError with the remaining distance if ``x`` cannot be reached.
+    """
+    if arm.model.nq != arm.model.nv:
+        raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
+    dist, q = _closest(arm, x, rows, limited, seed)
+    if dist < 1e-10:
+        return q
+    where = "reachable within the joint limits" if limited else "the arm can reach"
+    raise TrajectoryError(
+        f"the path point {np.round(x, 4).tolist()} m is {dist:.4f} m outside the workspace "
+        f"{where}; move --center or reduce --radius"
+    )
+
+
+def _farthest_miss(arm: Arm, x: np.ndarray, rows, limited: bool, stop=None):
+    """(worst distance [m], its index, start configuration) over the points ``x``, following
+    the circle by warm starts and falling back to fresh starts where a warm start stalls.
+    ``stop(k)`` is called at each point that misses and may raise to end the search early."""
+    dist0, q = _closest(arm, x[0], rows, limited)
+    q_start, worst = q, (dist0, 0)
+    if dist0 > 1e-9 and stop is not None:
+        stop(0)
+    for k in range(1, len(x)):
+        dist, q_k = _closest(arm, x[k], rows, limited, start=q)
+        if dist > 1e-9:  # a warm start can stall at a joint limit: try harder before judging
+            dist, q_k = _closest(arm, x[k], rows, limited)
+            if dist > 1e-9 and stop is not None:
+                stop(k)
+        q = q_k
+        worst = max(worst, (dist, k))
+    return worst[0], worst[1], q_start
+
+
+def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) -> np.ndarray:
+    """Check that ``points`` evenly spaced points of the circle are reachable; return the
+    configuration at the start point.
+
+    A circle that the arm can reach only beyond its joint limits is followed all the same:
+    the run then flags the samples outside the limits as infeasible (and warns about them).
+
+    Raises:
+        TrajectoryError: Saying how far a point lies outside the arm's reach (the first one
+            found: the search stops there).
+    """
+    if arm.model.nq != arm.model.nv:
+        raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
+    x = circle.reference(np.arange(points) * circle.period / points)[0]
+
+    def beyond_reach(k: int) -> None:
+        dist, _ = _closest(arm, x[k], rows, limited=False)
+        if dist > 1e-9:
+            raise TrajectoryError(
+                f"the circle leaves the workspace: its point at t = "
+                f"{k * circle.period / points:.3f} s ({np.round(x[k], 4).tolist()} m) is "
+                f"{dist:.4f} m outside the workspace (the arm's reach, joint limits aside); "
+                "move --center or reduce --radius"
+            )
+
+    dist, _, q_start = _farthest_miss(arm, x, rows, limited=True, stop=beyond_reach)
+    if dist <= 1e-9:
+        return q_start
+    return _farthest_miss(arm, x, rows, limited=False)[2]
+
+
+def _rate_derivative(arm, fid, q, dq, J, rows, w, b, db, z, dz, solve) -> np.ndarray:
+    """Exact time derivative of dq = J^+ b + (I - J^+ J) z for a full-row-rank J.
+
+    With dJ from Pinocchio: d(J^+) = -J^+ dJ J^+ + (I - J^+ J) dJ^T (J J^T)^-1, and
+    ddq = d(J^+) b + J^+ db + dN z + N dz, dN = -(d(J^+) J + J^+ dJ). For a square J this is
+    J^-1 (db - dJ dq). At damped (near-singular) samples the undamped formula's solve is damped.
+    """
+    model, data = arm.model, arm.data
+    pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+    dJ = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[rows] * w[:, None]
+    m, n = J.shape
+    if m == n or z is None or solve.damped:
+        return solve(J, db - dJ @ dq, dz)
+    JJt = J @ J.T
+    Jp = np.linalg.solve(JJt, J).T
+    N = np.eye(n) - Jp @ J
+    dJp = -Jp @ dJ @ Jp + N @ np.linalg.solve(JJt, dJ).T
+    dN = -(dJp @ J + Jp @ dJ)
+    return dJp @ b + Jp @ db + dN @ z + N @ dz
+
+
+def _index(idx: list[int] | tuple[int, ...]):
+    """A slice for consecutive indices (cheaper to apply than a list), else the list."""
+    idx = list(idx)
+    if not idx:
+        return slice(0, 0)
+    if idx == list(range(idx[0], idx[-1] + 1)):
+        return slice(idx[0], idx[-1] + 1)
+    return idx
+
+
+def _check_task(arm: Arm, circle: Circle, task: Task) -> None:
+    rows, nv = task.rows, arm.model.nv
+    if len(rows) > nv:
+        raise TrajectoryError(
+            f"the task has {len(rows)} axes ({task.axes}) but the arm has only {nv} joints: it "
+            "cannot follow a general path; choose fewer --task-axes (e.g. xz for a planar arm)"
+        )
+    pos = {r for r in rows if r < 3}
+    if not pos:
+        raise ConfigError("the task needs at least one position axis (x, y or z) for the circle")
+    e1, e2 = circle.basis()
+    for r in {0, 1, 2} - pos:
+        if abs(e1[r]) > 1e-12 or abs(e2[r]) > 1e-12:
+            raise ConfigError(
+                f"the circle moves along {'xyz'[r]}, which is not a task axis ({task.axes}); "
+                "tilt it with --normal or add the axis to --task-axes"
+            )
+
+
+#: Largest internal RK4 step [s]: the paper's 2 ms (the default circle's sample interval) ...
+_MAX_STEP = 2e-3
+#: ... and no fewer steps per lap than the default circle has (4 s / 2 ms).
+_MIN_STEPS_PER_LAP = 2000
+
+
+def _vector_space(arm: Arm) -> bool:
+    """True if q is a plain vector: every joint 1-DOF revolute or prismatic (nq == nv and a
+    joint type :mod:`hydromanip.physics.batch` knows), so that q interpolates like a vector."""
+    return arm.model.nq == arm.model.nv and chain_of(arm) is not None
+
+
+def samples_per_step(arm: Arm, circle: Circle) -> int:
+    """Samples per internal RK4 step of :func:`track`: the most whose step is no longer than
+    min(2 ms, period / 2000), at least 1 (always 1 where q is not a plain vector)."""
+    if not _vector_space(arm):
+        return 1
+    longest = min(_MAX_STEP, circle.period / _MIN_STEPS_PER_LAP)
+    return max(1, math.floor(longest * circle.rate * (1 + 1e-12)))
+
+
+def _step_nodes(n_lap: int, per_step: int) -> np.ndarray:
+    """Sample indices 0 = k_0 < k_1 < ... < k_M = n_lap of the step ends in a lap:
+    M = ceil(n_lap / per_step) steps of floor or ceil(n_lap / M) <= per_step samples."""
+    M = -(-n_lap // per_step)
+    return (np.arange(M + 1) * n_lap + M // 2) // M
+
+
+def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate: float):
+    """q at every sample from q and dq at the step ends (``Qn``, ``dQn``: laps x M + 1 rows),
+    by the cubic Hermite interpolant of each step (exact at the step ends)."""
+    M, n_lap = len(nodes) - 1, int(nodes[-1])
+    k = np.arange(n_lap)
+    seg = np.searchsorted(nodes, k, side="right") - 1
+    length = np.diff(nodes)[seg]
+    th = ((k - nodes[seg]) / length)[:, None]
+    H = (length / rate)[:, None]
+    h00, h10 = (1 + 2 * th) * (1 - th) ** 2, th * (1 - th) ** 2 * H
+    h01, h11 = th**2 * (3 - 2 * th), th**2 * (th - 1) * H
+    seg = (np.arange(laps)[:, None] * M + seg).ravel()
+    h00, h10, h01, h11 = (np.tile(c, (laps, 1)) for c in (h00, h10, h01, h11))
+    return h00 * Qn[seg] + h10 * dQn[seg] + h01 * Qn[seg + 1] + h11 * dQn[seg + 1]
+
+
+class _BatchLU:
+    """Partial-pivoting LU of a stack of small square matrices (the pivot choice of LAPACK
+    getrf and of Eigen's PartialPivLU, which the per-step rate solver uses: the first largest
+    |entry| of the column), structure of arrays: ``A[i][j]`` is entry
+    (i, j) over the K matrices, a float or a (K,) array."""
+
+    def __init__(self, A: list):
+        n = len(A)
+        K = max(np.size(v) for row in A for v in row)
+        U = [[np.array(np.broadcast_to(v, (K,)), dtype=float) for v in row] for row in A]
+        self.swaps = []
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for c in range(n - 1):
+                p = np.argmax(np.abs(np.stack([U[i][c] for i in range(c, n)])), axis=0)
+                self.swaps.append(p)
+                U[c:] = _swap(U[c:], p)
+                for i in range(c + 1, n):
+                    low = U[i][c] = U[i][c] / U[c][c]
+                    for j in range(c + 1, n):
+                        U[i][j] = U[i][j] - low * U[c][j]
+        self.U, self.n = U, n
+
+    def well_conditioned(self) -> np.ndarray:
+        """:class:`_RateSolver`'s test: the last pivot against the first, > _DAMP_BELOW."""
+        with np.errstate(invalid="ignore"):
+            return np.abs(self.U[-1][-1]) > _DAMP_BELOW * np.abs(self.U[0][0])
+
+    def solve(self, b: list) -> list:
+        """x of A x = b, ``b`` a list of n (K,) arrays (meaningless where a pivot is 0)."""
+        n, U = self.n, self.U
+        y = list(b)
+        for c, p in enumerate(self.swaps):
+            y[c:] = _swap(y[c:], p)
+        x = [None] * n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for i in range(n):
+                for j in range(i):
+                    y[i] = y[i] - U[i][j] * y[j]
+            for i in reversed(range(n)):
+                s = y[i]
+                for j in range(i + 1, n):
+                    s = s - U[i][j] * x[j]
+                x[i] = s / U[i][i]
+        return x
+
+
+def _sum(values: list):
+    """Sum of Values (floats or arrays), folding 0 constants."""
+    return functools.reduce(add, values, 0.0)
+
+
+def _swap(rows: list, p: np.ndarray) -> list:
+    """``rows`` with, per batch entry, row 0 and row p exchanged (a row: an array or a list of
+    arrays)."""
+    if len(rows) == 1:
+        return rows
+    if isinstance(rows[0], list):
+        cols = [_swap([r[j] for r in rows], p) for j in range(len(rows[0]))]
+        return [[col[i] for col in cols] for i in range(len(rows))]
+    top = np.choose(p, rows)
+    return [top] + [np.where(p == i, rows[0], r) for i, r in enumerate(rows) if i > 0]
+
+
+#: Samples per chunk of the batched rate law (the working set stays in cache).
+_CHUNK = 16384
+
+
+def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, ddQ, err):
+    """The rate law and its derivative at all samples at once, for a square position task:
+    dq = J^-1 (c - k x) (c = dx_ref + k x_ref), ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq),
+    x, J and dJ dq from :mod:`hydromanip.physics.batch`, one LU per J. Fills ``err`` everywhere and
+    ``dQ``, ``ddQ`` where J passes the solver's LU test; returns that mask (the rest need the
+    damped solve)."""
+    model, fid = arm.model, arm.robot.ee_id
+    joint, nv = model.frames[fid].parentJoint, model.nv
+    ok = np.zeros(len(Q), dtype=bool)
+    for sl in chunks(len(Q), _CHUNK):
+        n = sl.stop - sl.start
+        poses = chain.poses(np.ascontiguousarray(Q[sl].T))
+        xs = chain.frame_position(poses, fid)
+        cols = chain.point_jacobian(poses, joint, xs)
+        J = [[cols[c][r] if c in cols else 0.0 for c in range(nv)] for r in rows]
+        x = [as_array(xs[r], n) for r in rows]
+        cr, vr, ar, xr = (np.ascontiguousarray(a[sl].T) for a in (c_ref, vel_ref, acc_ref, x_ref))
+        err[sl] = np.sqrt(sum((xi - xri) ** 2 for xi, xri in zip(x, xr, strict=True)))
+        lu = _BatchLU(J)
+        good = ok[sl] = _well_conditioned(lu)
+        dq = lu.solve([c - gain * xi for c, xi in zip(cr, x, strict=True)])
+        dq = [np.where(good, d, 0.0) for d in dq]
+        bias = point_bias_acceleration(chain, poses, joint, xs, dq)
+        Jdq = [_sum([mul(Jij, d) for Jij, d in zip(row, dq, strict=True)]) for row in J]
+        db = [a + gain * (v - jd) - bias[r] for a, v, jd, r in zip(ar, vr, Jdq, rows, strict=True)]
+        ddq = lu.solve(db)
+        dQ[sl][good] = np.stack(dq, axis=1)[good]
+        ddQ[sl][good] = np.stack(ddq, axis=1)[good]
+    return ok
+
+
+def _well_conditioned(lu: _BatchLU) -> np.ndarray:
+    """Where the batch LU passes the rate solver's test (a hook for the tests)."""
+    return lu.well_conditioned()
+
+
+def track(
+    arm: Arm,
+    circle: Circle,
+    task: Task | None = None,
+    gain: float = 20.0,
+    q0: np.ndarray | None = None,
+    *,
+    per_step: int | None = None,
+) -> JointTrajectory:
+    """Follow ``circle`` by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
+
+    e is the position error x_ref - x on the position rows and, on angular rows, the
+    orientation error log3(R_0 R^T) against the start orientation R_0 (held constant).
+    Accelerations are the analytic derivative of the rate law,
+    ddq = J^+ (ddx_ref + k (dx_ref - J dq) - dJ dq) (exact for a square J; for a redundant arm
+    the null-space part is the posture term's -k_p N dq).
+
+    Step and dense output: RK4 steps over whole numbers of samples, the most whose step is no
+    longer than H_max = min(2 ms, period / 2000) (:func:`samples_per_step`), and never shorter
+    than the sample interval: at <= 500 Hz on a 4 s lap (the default) every sample is a step,
+    as in the paper. q between the step ends is the cubic Hermite interpolant of q and dq
+    there (dq at a step start is RK4's first stage, at no cost), as scipy's solve_ivp dense
+    output does; dq and ddq at every sample are then the rate law and its derivative at that
+    q. Both errors are O(H^4). RK4's global error dominates: on the paper's arm it is
+    1.5e-11 m (5e-11 rad) at 2 ms on the default circle, and measured to scale as
+    (H / period)^4 x period^2, so the rule keeps it at or below that level on any circle; the
+    interpolant adds at most H^4/384 max|q''''| (< 1e-13 rad at 2 ms). Joints whose q is not
+    a plain vector (continuous joints) step at every sample.
+
+    Where the task is square and position only and the joints are batch-supported, x, J, dq,
+    dJ dq (closed form, :func:`hydromanip.physics.batch.point_bias_acceleration`) and ddq of all
+    samples are evaluated at once; samples that fail the LU conditioning test, redundant
+    arms and orientation rows take the per-sample path, with dJ from Pinocchio.
+
+    Args:
+        arm: The arm.
+        circle: The path.
+        task: The task space (default: position x, y, z).
+        gain: Feedback gain k [1/s] that pulls integration drift back onto the path.
+        q0: Start configuration; default :func:`initial_configuration` of the first point.
+        per_step: Samples per RK4 step (default :func:`samples_per_step`; 1: a step per
+            sample, as before dense output); always 1 where q is not a plain vector.
+
+    Raises:
+        TrajectoryError: The path leaves the reachable workspace (says how far), or the task
+            has more axes than the arm has joints.
+    """
+    task = task or Task()
+    _check_task(arm, circle, task)
+    model = arm.model
+    rows, w = _index(task.rows), task.weights
+    lin = [i for i, r in enumerate(task.rows) if r < 3]
+    ang = [i for i, r in enumerate(task.rows) if r >= 3]
+    m = len(task.rows)
+    ang_rows_list = [r - 3 for r in task.rows if r >= 3]
+    pos_rows = _index([r for r in task.rows if r < 3])
+    ang_rows = _index([r - 3 for r in task.rows if r >= 3])
+    lin, ang = _index(lin), _index(ang)
+    t = circle.times()
+    N, n_lap = len(t), circle.samples_per_lap
+    if per_step is None or not _vector_space(arm):
+        per_step = samples_per_step(arm, circle)
+    nodes = _step_nodes(n_lap, max(1, int(per_step)))
+    M = len(nodes) - 1
+    if q0 is None:
+        q0 = check_reachable(arm, circle, task.rows)
+    q = np.asarray(q0, float)
+    redundant = m < model.nv
+    ee, solve = _EndEffector(arm), _RateSolver(arm, redundant)
+    R0 = ee(q)[1].copy()
+    # The reference at every sample and the one after the last, once.
+    full = circle.reference(np.arange(N + 1) / circle.rate)
+    has_ang = len(ang_rows_list) > 0
+
+    def feed(ref):
+        """dx_ref + k x_ref on the position rows: the part of the rate law's right-hand side
+        known before x."""
+        return ref[1][:, pos_rows] + gain * ref[0][:, pos_rows]
+
+    # ... and at the step ends and midpoints of a lap (the laps repeat it).
+    cn = list(feed(circle.reference(nodes / circle.rate)))
+    cm = list(feed(circle.reference((nodes[:-1] + nodes[1:]) / (2 * circle.rate))))
+    H = (np.diff(nodes) / circle.rate).tolist()
+    # q + v where q is a plain vector (as fast as pin.integrate, and exact), else integrate
+    advance = np.add if _vector_space(arm) else functools.partial(pin.integrate, model)
+
+    def rhs(x, R, c):
+        """Right-hand side b of J dq = b, feedforward plus feedback (c - k x on the position
+        rows, c from feed()), weighted rows."""
+        if not has_ang:
+            return c - gain * x[pos_rows]
+        b = np.empty(m)
+        b[lin] = c - gain * x[pos_rows]
+        b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
+        return b * w
+
+    def f(c, qk):
+        x, R, J6 = ee(qk, has_ang)
+        J = J6[rows] * w[:, None] if has_ang else J6[rows]
+        return solve(J, rhs(x, R, c), solve.posture(qk) if redundant else None)
+
+    def step(j, q):
+        """(q after step j of a lap, dq at its start)."""
+        h = H[j]
+        k1 = f(cn[j], q)
+        k2 = f(cm[j], advance(q, (h / 2) * k1))
+        k3 = f(cm[j], advance(q, (h / 2) * k2))
+        k4 = f(cn[j + 1], advance(q, h * k3))
+        return advance(q, (h / 6) * (k1 + k4 + 2 * (k2 + k3))), k1
+
+    if redundant:
+        # A redundant arm's null-space posture settles over unrecorded laps (until a lap
+        # changes q by less than _PERIODIC_TOL, at most _WARMUP_LAPS), so the recorded laps
+        # are periodic and the net mechanical work over them vanishes.
+        for _ in range(_WARMUP_LAPS):
+            start = q
+            for j in range(M):
+                q = step(j, q)[0]
+            if np.max(np.abs(q - start)) < _PERIODIC_TOL:
+                break
+    Qn, dQn = np.empty((circle.laps * M + 1, model.nq)), np.empty((circle.laps * M + 1, model.nv))
+    for lap in range(circle.laps):
+        for j in range(M):
+            Qn[lap * M + j] = q
+            q, dQn[lap * M + j] = step(j, q)
+    Qn[-1], dQn[-1] = q, f(cn[M], q)
+    Q = Qn[:-1] if n_lap == M else _hermite(nodes, circle.laps, Qn, dQn, circle.rate)
+    dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
+    err, damped = np.empty(N), np.zeros(N, dtype=bool)
+    x_ref, dx_ref, ddx_ref = full[0][:N], full[1][:N], full[2][:N]
+    vel_ref, acc_ref = np.zeros((N, m)), np.zeros((N, m))
+    vel_ref[:, lin], acc_ref[:, lin] = dx_ref[:, pos_rows], ddx_ref[:, pos_rows]
+    c_ref = feed(full)
+    per_sample = np.ones(N, dtype=bool)
+    chain = chain_of(arm)
+    if chain is not None and not redundant and not has_ang:
+        pos = list(task.rows)
+        per_sample = ~_rates_batch(
+            arm, chain, Q, pos, gain, x_ref[:, pos], c_ref, vel_ref, acc_ref, dQ, ddQ, err
+        )
+    for k in np.flatnonzero(per_sample):
+        x, R, J6 = ee(Q[k], has_ang)
+        J = J6[rows] * w[:, None]
+        err[k] = np.linalg.norm((x - x_ref[k])[pos_rows])
+        b = rhs(x, R, c_ref[k])
+        z = solve.posture(Q[k])
+        dQ[k] = solve(J, b, z)
+        damped[k] = solve.damped
+        # d/dt of the rate law's right-hand side (exact on linear rows; on angular rows
+        # d/dt log3(R_0 R^T) = -omega at zero orientation error) and of the posture term.
+        db = w * acc_ref[k] + gain * (w * vel_ref[k] - J @ dQ[k])
+        dz = None if z is None else -_POSTURE_GAIN * np.where(solve.finite, dQ[k], 0.0)
+        ddQ[k] = _rate_derivative(arm, ee.fid, Q[k], dQ[k], J, rows, w, b, db, z, dz, solve)
+    worst = int(np.argmax(err))
+    if err[worst] > 1e-3:
+        raise TrajectoryError(
+            f"the arm cannot follow the circle: tracking error {err[worst]:.3g} m at "
+            f"t = {t[worst]:.3f} s (the path crosses a singularity or a joint limit); "
+            "move --center or reduce --radius"
+        )
+    return JointTrajectory(
+        t=t, q=Q, dq=dQ, ddq=ddQ, x_ref=x_ref, dx_ref=dx_ref, task=task, damped=damped
+    )

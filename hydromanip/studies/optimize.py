@@ -1,0 +1,1153 @@
+"""Where to put a circle task: the placement that minimises pump energy per lap (issue 7).
+
+The search varies the circle's centre (and optionally the tilt of its plane; radius, period and
+laps stay fixed) over a box of the arm's workspace, and minimises the pump energy per lap subject
+to feasibility (joint limits, strokes, pressures). Every candidate is one call of
+:func:`hydromanip.studies.pipeline.analyse_circle`, the code path of ``scripts/run_circle.py``, at a
+coarser rate and one lap; the finalists (the energy optimum and each index optimum) are then
+re-run at the user's full settings through the same function and
+:func:`hydromanip.studies.summary.summarise`, so their energies are those ``run_circle.py`` prints.
+
+Stages: a grid over (x, z) at y = 0; scipy's differential evolution over all free parameters
+(feasibility as a constraint: a feasible candidate beats an infeasible one, two infeasible ones
+are compared by their total violation); a local refinement of the best feasible candidate by
+COBYQA with the normalised margins as constraints (the optimum sits on a feasibility boundary);
+COBYQA refinements of each family of measures in its good direction.
+
+Beside the energy optimum, for each measure of MVE, MFE and MPE (mean over the lap) it finds the
+feasible candidate that optimises the measure in the direction the data say lowers energy (the
+sign of the measure's Spearman correlation with energy across the feasible candidates) and
+reports the energy there against the optimum; also the paper's own directions (text: MPE
+isotropy up means power down; Table 2: the opposite sign for isotropy). See docs/optimize.md.
+
+Pure computation: no matplotlib (figures are in :mod:`hydromanip.viz.optimize_plots`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from hydromanip.errors import ConfigError, HydromanipError
+from hydromanip.io.output import json_safe
+from hydromanip.model.arm import Arm
+from hydromanip.physics.trajectory import Circle, Task
+
+#: Ellipsoid prefixes and measures whose lap means are recorded per candidate.
+PREFIXES = ("mve", "mfe", "mpe", "mpe_nl")
+MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
+MEASURE_NAMES = tuple(f"{p}_{m}" for p in PREFIXES for m in MEASURES)
+#: The paper's Table 2 (sign of power change when the MPE measure increases).
+PAPER_TABLE2 = {"yoshikawa": +1, "condition": -1, "isotropy": +1, "eccentricity": -1}
+#: Violation given to a candidate whose circle cannot be followed at all.
+UNREACHABLE_VIOLATION = 1e6
+AXES = "xyz"
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """How hard to search.
+
+    Attributes:
+        grid: Points per axis of the (x, z) grid at y = 0 (0: no grid).
+        popsize: Differential evolution population per free parameter (scipy's ``popsize``).
+        maxiter: Differential evolution generations (0: no evolution).
+        refine: Largest number of evaluations of the local refinement of energy (0: none).
+        index_refine: Largest number of evaluations of each local refinement of an index
+            optimum (two starts per family of measures that order placements alike; 0: none).
+        search_rate: Sampling rate of the search evaluations [Hz] (at most the full rate).
+        search_laps: Laps of the search evaluations.
+        margin: Smallest normalised margin a search candidate must keep to count as usable
+            (joint margin / joint range, stroke margin / stroke, pressure margin / (p_s - p_t)):
+            it keeps the optimum feasible when re-run at the finer full rate.
+        tilt_deg: Largest tilt of the circle's plane, about x and about y [deg] (0: no tilt).
+        seed: Seed of the evolution and of the workspace sampling.
+        workers: Processes evaluating candidates (1: in this process).
+    """
+
+    grid: int = 10
+    popsize: int = 5
+    maxiter: int = 10
+    refine: int = 40
+    index_refine: int = 10
+    search_rate: float = 50.0
+    search_laps: int = 1
+    margin: float = 1e-3
+    tilt_deg: float = 0.0
+    seed: int = 0
+    workers: int = 1
+
+    def __post_init__(self):
+        names = ("grid", "popsize", "maxiter", "refine", "index_refine", "search_laps")
+        for name in (*names, "workers", "seed"):
+            v = getattr(self, name)
+            low = 1 if name in ("popsize", "search_laps", "workers") else 0
+            if isinstance(v, bool) or int(v) != v or v < low:
+                raise ConfigError(
+                    f"{name.replace('_', '-')} must be a whole number >= {low}, got {v}"
+                )
+        if self.grid == 1:
+            raise ConfigError("grid must be 0 (no grid) or >= 2 points per axis, got 1")
+        if not math.isfinite(self.search_rate) or self.search_rate <= 0:
+            raise ConfigError(f"search-rate must be a number > 0 [Hz], got {self.search_rate}")
+        if not (math.isfinite(self.margin) and 0 <= self.margin < 0.5):
+            raise ConfigError(
+                f"margin must be in [0, 0.5) (a fraction of each range), got {self.margin}"
+            )
+        if not (math.isfinite(self.tilt_deg) and 0 <= self.tilt_deg < 90):
+            raise ConfigError(f"tilt must be in [0, 90) deg, got {self.tilt_deg}")
+
+
+#: Settings small enough for a test or a first look (~10-20 s on the paper's arm).
+QUICK = SearchSettings(grid=6, popsize=4, maxiter=4, refine=16, index_refine=6, search_rate=25.0)
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box of circle centres [m]; an axis with lower == upper is held fixed."""
+
+    lower: tuple[float, float, float]
+    upper: tuple[float, float, float]
+    source: str = "user"
+
+    def __post_init__(self):
+        lo, hi = np.asarray(self.lower, float), np.asarray(self.upper, float)
+        if lo.shape != (3,) or hi.shape != (3,):
+            raise ConfigError("box: expected XMIN XMAX YMIN YMAX ZMIN ZMAX (six numbers) [m]")
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            raise ConfigError("box: the six bounds must be finite numbers [m]")
+        for k in range(3):
+            if lo[k] > hi[k]:
+                raise ConfigError(
+                    f"box is empty: {AXES[k]}min {lo[k]} > {AXES[k]}max {hi[k]}; give "
+                    "XMIN XMAX YMIN YMAX ZMIN ZMAX with each min <= max"
+                )
+
+    @property
+    def free(self) -> list[int]:
+        """Axes the search varies."""
+        return [k for k in range(3) if self.upper[k] > self.lower[k]]
+
+    def as_dict(self) -> dict:
+        """JSON-serialisable form."""
+        return {"lower_m": list(self.lower), "upper_m": list(self.upper), "source": self.source}
+
+
+def _configurations(arm: Arm, samples: int, seed: int) -> np.ndarray:
+    """Seeded uniform configurations inside the joint limits (+-pi where a joint has none)."""
+    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi)
+    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi)
+    return np.random.default_rng(seed).uniform(lo, hi, size=(samples, len(lo)))
+
+
+def circle_extent(circle: Circle) -> np.ndarray:
+    """Half-extent of the circle along x, y, z [m]: r sqrt(e1_k^2 + e2_k^2)."""
+    e1, e2 = circle.basis()
+    return circle.radius * np.sqrt(e1**2 + e2**2)
+
+
+def workspace_box(
+    arm: Arm, template: Circle, task: Task | None = None, samples: int = 20000, seed: int = 0
+) -> Box:
+    """The box of centres from the arm's reach: seeded random configurations inside the joint
+    limits whose cylinder lengths fit their strokes give end-effector positions; their bounding
+    box, shrunk on each side by half the circle's extent along that axis (only half: the
+    samples' box is a little smaller than the true one, and a box face must not cut off the
+    optimum; :func:`optimize_placement` reports an optimum on a face).
+
+    Raises:
+        ConfigError: If the circle does not fit in that box.
+    """
+    from hydromanip.physics.kinematics import evaluate
+
+    task = task or Task()
+    kin = evaluate(arm, _configurations(arm, samples, seed), task.rows)
+    cyl = arm.is_cylinder
+    L, closed = kin.L[:, cyl], arm.closed_length[cyl]
+    fits = ((closed <= L) & (closed + arm.stroke[cyl] >= L)).all(axis=1)
+    x = kin.x[fits] if fits.sum() >= 8 else kin.x
+    ext = circle_extent(template) / 2
+    lower, upper = x.min(axis=0) + ext, x.max(axis=0) - ext
+    if (lower > upper).any():
+        k = int(np.argmax(lower - upper))
+        raise ConfigError(
+            f"a circle of radius {template.radius:.3g} m does not fit in the arm's workspace "
+            f"along {AXES[k]} ({x[:, k].min():.3f} to {x[:, k].max():.3f} m); reduce --radius "
+            "or give --box"
+        )
+    # Round outwards to the millimetre so the box is readable and reproducible.
+    lower, upper = np.floor(lower * 1e3) / 1e3, np.ceil(upper * 1e3) / 1e3
+    return Box(tuple(lower.tolist()), tuple(upper.tolist()), source="workspace")
+
+
+def box_faces(box: Box, center: Sequence[float], rtol: float = 1e-3) -> list[str]:
+    """The faces of ``box`` that ``center`` lies on (within ``rtol`` of the axis' span), e.g.
+    ["x min"]: an optimum there may lie outside the box."""
+    out = []
+    for k in box.free:
+        tol = rtol * (box.upper[k] - box.lower[k])
+        if center[k] - box.lower[k] <= tol:
+            out.append(f"{AXES[k]} min")
+        if box.upper[k] - center[k] <= tol:
+            out.append(f"{AXES[k]} max")
+    return out
+
+
+def tilted_normal(normal: Sequence[float], a: float, b: float) -> tuple[float, float, float]:
+    """``normal`` rotated by ``a`` about the world x axis, then by ``b`` about y [rad]."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    Rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+    Ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    return tuple(float(v) for v in Ry @ Rx @ n)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One evaluated placement (at the search settings).
+
+    Attributes:
+        index: Order of evaluation.
+        stage: "grid", "evolution", "refine" or "start".
+        center: Centre [m].
+        tilt: Rotation of the plane about x and y [rad].
+        normal: Normal of the circle's plane (unit).
+        reachable: The circle could be followed (no HydromanipError).
+        feasible: ``result.feasibility["feasible"]`` (joint limits, strokes, pressures).
+        usable: Feasible with every normalised margin >= the search margin.
+        min_margin: Smallest normalised margin (negative: violated; -inf if unreachable).
+        violation: Sum of (margin - normalised margin) over the margins below the search margin.
+        energy: Pump energy per lap [J] (NaN if unreachable).
+        measures: Lap mean of each measure (NaN if unreachable; inf if a sample is singular).
+        margins: All normalised margins (for the local refinement).
+        message: The error of an unreachable candidate.
+    """
+
+    index: int
+    stage: str
+    center: tuple[float, float, float]
+    tilt: tuple[float, float]
+    normal: tuple[float, float, float]
+    reachable: bool
+    feasible: bool
+    usable: bool
+    min_margin: float
+    violation: float
+    energy: float
+    measures: dict[str, float] = field(default_factory=dict)
+    margins: tuple[float, ...] = ()
+    message: str = ""
+
+
+def normalised_margins(arm: Arm, report: dict) -> np.ndarray:
+    """Every margin of a feasibility report as a fraction of its range (joint range, stroke,
+    p_s - p_t); joints without finite limits are left out."""
+    span = arm.upper - arm.lower
+    out = []
+    jl = report["joint_limits"]
+    for side in ("margin_lower", "margin_upper"):
+        vals = np.array(list(jl[side].values()), float)
+        ok = np.isfinite(span) & np.isfinite(vals)
+        out.extend((vals[ok] / span[ok]).tolist())
+    strokes = arm.stroke[arm.is_cylinder]
+    for side in ("margin_lower", "margin_upper"):
+        out.extend((np.array(list(report["strokes"][side].values()), float) / strokes).tolist())
+    dp = arm.circuit.supply_pressure - arm.circuit.tank_pressure
+    for side in ("margin_lower", "margin_upper"):
+        out.extend((np.array(list(report["pressures"][side].values()), float) / dp).tolist())
+    return np.array(out)
+
+
+def pump_energy_per_lap(result) -> float:
+    """Pump energy per lap [J] of a run, exactly as ``summarise`` computes it."""
+    from hydromanip.studies.summary import _per_lap
+
+    return _per_lap(result.hyd.P_pump.sum(axis=1), result)
+
+
+def lap_means(result) -> dict[str, float]:
+    """Mean over the run of each measure (inf if it is infinite at a sample)."""
+    out = {}
+    for p in PREFIXES:
+        m = result.measures[p]
+        for name in MEASURES:
+            out[f"{p}_{name}"] = float(np.mean(getattr(m, name)))
+    return out
+
+
+class Evaluator:
+    """Evaluates placements at the search settings; remembers every candidate.
+
+    A parameter vector holds the free centre coordinates (``box.free``), then, with tilt, the
+    two tilt angles [rad].
+    """
+
+    def __init__(
+        self,
+        arm: Arm,
+        template: Circle,
+        box: Box,
+        settings: SearchSettings,
+        task: Task | None = None,
+        power_pressure: str = "supply",
+        progress=None,
+    ):
+        self.arm, self.template, self.box, self.settings = arm, template, box, settings
+        self.task = task or Task()
+        self.power_pressure = power_pressure
+        rate = min(settings.search_rate, template.rate)
+        self.search = replace(template, rate=rate, laps=settings.search_laps)
+        self.free = box.free
+        self.tilt = settings.tilt_deg > 0
+        self.candidates: list[Candidate] = []
+        self._cache: dict[tuple, int] = {}
+        self._pool = None
+        self.progress = progress
+        self.n_margins: int | None = None
+
+    # --- parameters -----------------------------------------------------------------------
+
+    @property
+    def dim(self) -> int:
+        """Number of search parameters."""
+        return len(self.free) + (2 if self.tilt else 0)
+
+    def bounds(self) -> list[tuple[float, float]]:
+        """Bounds of each parameter ([m] for the centre, [rad] for the tilt)."""
+        b = [(self.box.lower[k], self.box.upper[k]) for k in self.free]
+        if self.tilt:
+            t = math.radians(self.settings.tilt_deg)
+            b += [(-t, t), (-t, t)]
+        return b
+
+    def params(self, center: Sequence[float], tilt=(0.0, 0.0)) -> np.ndarray:
+        """The parameter vector of a placement."""
+        p = [float(center[k]) for k in self.free]
+        return np.array(p + (list(tilt) if self.tilt else []))
+
+    def placement(self, p: np.ndarray) -> tuple[tuple, tuple, tuple]:
+        """(centre, tilt, normal) of a parameter vector."""
+        c = list(self.box.lower)
+        for i, k in enumerate(self.free):
+            c[k] = float(p[i])
+        tilt = (float(p[len(self.free)]), float(p[len(self.free) + 1])) if self.tilt else (0.0, 0.0)
+        normal = tilted_normal(self.template.normal, *tilt) if self.tilt else self.template.normal
+        return tuple(c), tilt, tuple(float(v) for v in normal)
+
+    # --- evaluation -----------------------------------------------------------------------
+
+    def evaluate_one(self, p: np.ndarray, stage: str, index: int) -> Candidate:
+        """Run the pipeline on the placement ``p`` at the search settings."""
+        from hydromanip.studies.pipeline import analyse_circle
+
+        center, tilt, normal = self.placement(p)
+        common = dict(index=index, stage=stage, center=center, tilt=tilt, normal=normal)
+        try:
+            circle = replace(self.search, center=center, normal=normal)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                result = analyse_circle(self.arm, circle, self.power_pressure, self.task)
+        except HydromanipError as exc:
+            return Candidate(
+                **common,
+                reachable=False,
+                feasible=False,
+                usable=False,
+                min_margin=-math.inf,
+                violation=UNREACHABLE_VIOLATION,
+                energy=math.nan,
+                measures=dict.fromkeys(MEASURE_NAMES, math.nan),
+                message=str(exc),
+            )
+        m = normalised_margins(self.arm, result.feasibility)
+        violation = float(np.maximum(self.settings.margin - m, 0.0).sum())
+        return Candidate(
+            **common,
+            reachable=True,
+            feasible=bool(result.feasibility["feasible"]),
+            usable=bool(result.feasibility["feasible"]) and violation == 0.0,
+            min_margin=float(m.min()),
+            violation=violation,
+            energy=pump_energy_per_lap(result),
+            measures=lap_means(result),
+            margins=tuple(m.tolist()),
+        )
+
+    def _key(self, p: np.ndarray) -> tuple:
+        return tuple(np.round(np.asarray(p, float), 12).tolist())
+
+    def evaluate(self, P: np.ndarray, stage: str) -> list[Candidate]:
+        """Candidates for the rows of ``P`` (cached: a placement is evaluated once)."""
+        P = np.atleast_2d(np.asarray(P, float))
+        todo, keys, pending = [], [], set()
+        for p in P:
+            key = self._key(p)
+            keys.append(key)
+            if key not in self._cache and key not in pending:
+                pending.add(key)
+                todo.append(p)
+        start = len(self.candidates)
+        jobs = [(p, stage, start + i) for i, p in enumerate(todo)]
+        if self._pool is not None and len(jobs) > 1:
+            new = self._pool.imap(_evaluate_in_worker, jobs)
+        else:
+            new = (self.evaluate_one(*job) for job in jobs)
+        for cand, p in zip(new, todo, strict=True):
+            self._cache[self._key(p)] = len(self.candidates)
+            self.candidates.append(cand)
+            if cand.reachable and self.n_margins is None:
+                self.n_margins = len(cand.margins)
+            if self.progress is not None:
+                self.progress.update(1)
+        return [self.candidates[self._cache[k]] for k in keys]
+
+    # --- workers --------------------------------------------------------------------------
+
+    def start_workers(self) -> None:
+        """Fork ``settings.workers`` processes (POSIX only; otherwise evaluate here)."""
+        import multiprocessing as mp
+
+        if self.settings.workers < 2 or "fork" not in mp.get_all_start_methods():
+            return
+        global _WORKER
+        _WORKER = self
+        self._pool = mp.get_context("fork").Pool(self.settings.workers, initializer=_init_worker)
+
+    def stop_workers(self) -> None:
+        """End the worker processes."""
+        global _WORKER
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+        _WORKER = None
+
+
+_WORKER: Evaluator | None = None
+
+
+def _init_worker() -> None:
+    # Pinocchio's batch RNEA runs OpenMP threads; OpenMP is not fork-safe once the parent has
+    # used it, so each forked worker runs it single-threaded (the workers are the parallelism).
+    os.environ["HYDROMANIP_THREADS"] = "1"
+
+
+def _evaluate_in_worker(job) -> Candidate:
+    return _WORKER.evaluate_one(*job)
+
+
+# --- statistics ---------------------------------------------------------------------------
+
+
+def spearman(x: Sequence[float], y: Sequence[float]) -> float | None:
+    """Spearman's rank correlation over the finite pairs; None if fewer than 3 or one is flat."""
+    import scipy.stats
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if x.size < 3 or np.ptp(x) <= 1e-13 * np.abs(x).max() or np.ptp(y) == 0:
+        return None
+    rho = float(scipy.stats.spearmanr(x, y).statistic)
+    return float(np.clip(rho, -1.0, 1.0)) if math.isfinite(rho) else None
+
+
+def spearman_table(candidates: Sequence[Candidate]) -> dict[str, float | None]:
+    """Spearman of each measure's lap mean against the energy per lap across ``candidates``."""
+    e = [c.energy for c in candidates]
+    return {m: spearman([c.measures[m] for c in candidates], e) for m in MEASURE_NAMES}
+
+
+# --- the search ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Final:
+    """A finalist re-run at the full settings through the run_circle code path.
+
+    Attributes:
+        candidate: The search candidate.
+        circle: The full-settings circle.
+        energy: Pump energy per lap [J] from ``summarise`` (what run_circle.py reports).
+        feasible: ``summary["feasibility"]["feasible"]``.
+        min_margin: Smallest normalised margin at the full settings.
+        measures: Lap means at the full settings.
+    """
+
+    candidate: Candidate
+    circle: Circle
+    energy: float
+    feasible: bool
+    min_margin: float
+    measures: dict[str, float]
+
+
+@dataclass(frozen=True)
+class OptimizeResult:
+    """Everything the search found (see :func:`optimize_placement`)."""
+
+    template: Circle
+    box: Box
+    settings: SearchSettings
+    search_circle: Circle
+    candidates: list[Candidate]
+    optimum: Final
+    grid_best: Candidate | None
+    spearman: dict[str, dict[str, float | None]]
+    index_optima: list[dict]
+    paper: dict
+    finals: dict[int, Final]
+    timings: dict[str, float]
+    config: dict
+
+    def as_dict(self) -> dict:
+        """The ``summary.json`` content (plain floats; non-finite numbers as null)."""
+        return json_safe(_summary(self))
+
+
+def _full(arm, circle: Circle, task, power_pressure: str, config: dict) -> tuple[dict, object]:
+    """The run_circle code path: analyse_circle, then summarise."""
+    from hydromanip.studies.pipeline import analyse_circle
+    from hydromanip.studies.summary import summarise
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = analyse_circle(arm, circle, power_pressure, task)
+    summary = summarise(result, config)
+    return summary, result
+
+
+def _best(cands: Sequence[Candidate]) -> Candidate | None:
+    usable = [c for c in cands if c.usable]
+    return min(usable, key=lambda c: (c.energy, c.index)) if usable else None
+
+
+def _grid(ev: Evaluator, n: int) -> np.ndarray:
+    """The (x, z) grid at y = 0 (clipped to the box), in parameter vectors."""
+    box = ev.box
+    axes = [k for k in (0, 2) if k in ev.free]
+    if n == 0 or not axes:
+        return np.empty((0, ev.dim))
+    y0 = min(max(0.0, box.lower[1]), box.upper[1])
+    lines = [np.linspace(box.lower[k], box.upper[k], n) for k in axes]
+    pts = []
+    for combo in np.array(np.meshgrid(*lines, indexing="ij")).reshape(len(axes), -1).T:
+        c = [box.lower[0], y0, box.lower[2]]
+        for k, v in zip(axes, combo, strict=True):
+            c[k] = float(v)
+        pts.append(ev.params(c))
+    return np.array(pts)
+
+
+def _evolution(ev: Evaluator, x0: np.ndarray | None) -> None:
+    from scipy.optimize import NonlinearConstraint, differential_evolution
+
+    s = ev.settings
+    bounds = ev.bounds()
+    if x0 is not None:  # scipy rescales x0 to [0, 1]: a point on a face may round outside
+        lo, hi = np.array(bounds).T
+        x0 = np.clip(x0, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+
+    def violation(X):
+        X = np.asarray(X, float)
+        cands = ev.evaluate(X.reshape(ev.dim, -1).T, "evolution")
+        v = np.array([c.violation for c in cands])
+        return v.reshape(1, -1) if X.ndim == 2 else v
+
+    def energy(X):
+        cands = ev.evaluate(np.asarray(X, float).reshape(ev.dim, -1).T, "evolution")
+        e = np.array([c.energy if c.reachable else 1e300 for c in cands])
+        return e if np.ndim(X) == 2 else e[0]
+
+    differential_evolution(
+        energy,
+        bounds,
+        maxiter=s.maxiter,
+        popsize=s.popsize,
+        rng=np.random.default_rng(s.seed),
+        polish=False,
+        init="latinhypercube",
+        updating="deferred",
+        vectorized=True,
+        constraints=NonlinearConstraint(violation, -np.inf, 0.0),
+        x0=x0,
+        tol=1e-3,
+    )
+
+
+def _refine(ev: Evaluator, start: Candidate, cost, budget: int, stage: str) -> None:
+    """COBYQA from ``start``: minimise ``cost(candidate)`` with every normalised margin >= twice
+    the search margin (its iterates hover about the constraint boundary, on both sides: aiming
+    at twice the margin keeps those near the end usable, at a negligible cost in energy).
+
+    Variables are scaled to a common length: centre in metres, tilt angles times the radius
+    (how far they move the circle's points). (COBYLA was tried too: it ends slightly outside
+    the constraints, so its last points are not usable.)"""
+    from scipy.optimize import minimize
+
+    s = ev.settings
+    radius = ev.template.radius
+    scale = np.array([1.0] * len(ev.free) + [radius] * (2 if ev.tilt else 0))
+    p0 = ev.params(start.center, start.tilt) * scale
+    bounds = [(lo * f, hi * f) for (lo, hi), f in zip(ev.bounds(), scale, strict=True)]
+    m, target = ev.n_margins or 1, 2 * s.margin
+
+    def cand(u):
+        return ev.evaluate((np.asarray(u) / scale)[None], stage)[0]
+
+    def objective(u):
+        c = cand(u)
+        return cost(c) if c.reachable else 10.0
+
+    def margins(u):
+        c = cand(u)
+        return np.asarray(c.margins) - target if c.reachable else -np.ones(m)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # COBYQA warns when it stops at maxfev
+        minimize(
+            objective,
+            p0,
+            method="COBYQA",
+            bounds=bounds,
+            constraints=[{"type": "ineq", "fun": margins}],
+            options={
+                "initial_tr_radius": radius / 8,
+                "final_tr_radius": 1e-4 * radius,
+                "maxfev": budget,
+            },
+        )
+
+
+#: Measures whose lap means order placements (nearly) alike: condition = 1 / isotropy and
+#: eccentricity = sqrt(1 - isotropy^2) per sample, and MFE shares them with MVE. One local
+#: refinement per family serves all its members.
+def _family(measure: str) -> str:
+    prefix, name = measure.rsplit("_", 1)
+    if name == "yoshikawa":
+        return measure
+    return f"{'mve' if prefix == 'mfe' else prefix}_isotropy"
+
+
+def _direction(rho: float | None) -> str | None:
+    """Direction that lowers energy: "min" if the measure rises with energy, "max" if it
+    falls, None without a sign."""
+    if rho is None or abs(rho) < 1e-12:
+        return None
+    return "min" if rho > 0 else "max"
+
+
+def _pick(cands: Sequence[Candidate], measure: str, direction: str) -> Candidate | None:
+    pool = [c for c in cands if c.usable and math.isfinite(c.measures[measure])]
+    if not pool:
+        return None
+    sign = 1.0 if direction == "min" else -1.0
+    # Ties go to the earlier candidate, never to the lower energy: a planner using the
+    # measure as its cost would not know the energy.
+    return min(pool, key=lambda c: (sign * c.measures[measure], c.index))
+
+
+def optimize_placement(
+    arm: Arm,
+    template: Circle,
+    task: Task | None = None,
+    power_pressure: str = "supply",
+    settings: SearchSettings | None = None,
+    box: Box | None = None,
+    config: dict | None = None,
+    progress: bool = False,
+) -> OptimizeResult:
+    """Search the placements of ``template`` (its centre replaced; radius, period, laps kept).
+
+    Args:
+        arm: The arm.
+        template: The task: radius, normal (the un-tilted plane), period, laps and the full rate.
+        task: Task space (default position).
+        power_pressure: P_p variant of the power maps ("supply" or "chamber").
+        settings: Search effort (default :class:`SearchSettings`).
+        box: Centres searched (default :func:`workspace_box`).
+        config: Run configuration recorded in each finalist's summary (e.g. the robot).
+        progress: Show a tqdm progress bar on stderr.
+
+    Raises:
+        HydromanipError: Bad settings, or no usable placement was found (says what to change).
+    """
+    settings = settings or SearchSettings()
+    task = task or Task()
+    t0 = time.perf_counter()
+    box = box or workspace_box(arm, template, task, seed=settings.seed)
+    timings = {"workspace_s": time.perf_counter() - t0}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        dim = len(box.free) + (2 if settings.tilt_deg > 0 else 0)
+        n_grid = settings.grid ** len([k for k in (0, 2) if k in box.free])
+        n_de = settings.popsize * max(dim, 1) * (settings.maxiter + 1) if dim else 0
+        bar = tqdm(total=n_grid + n_de, desc="placements", unit="eval", leave=False)
+    ev = Evaluator(arm, template, box, settings, task, power_pressure, progress=bar)
+    ev.start_workers()
+    try:
+        t = time.perf_counter()
+        ev.evaluate(_grid(ev, settings.grid), "grid")
+        timings["grid_s"] = time.perf_counter() - t
+        grid_best = _best([c for c in ev.candidates if c.stage == "grid"])
+        t = time.perf_counter()
+        if ev.dim and settings.maxiter > 0:
+            best = _best(ev.candidates)
+            x0 = ev.params(best.center, best.tilt) if best else None
+            _evolution(ev, x0)
+        elif ev.dim == 0:
+            ev.evaluate(ev.params(box.lower)[None], "grid")
+        timings["evolution_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        _expect(bar, settings.refine if ev.dim else 0)
+        best = _best(ev.candidates)
+        if best is not None and settings.refine > 0 and ev.dim:
+            e0 = best.energy
+            _refine(ev, best, lambda c: c.energy / e0, settings.refine, "refine")
+        timings["refine_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        # The refinements add candidates, which can flip the sign of a weak correlation: then
+        # the measure is refined in its new direction too (at most three rounds).
+        done: list[tuple[str, str]] = []
+        for _ in range(3 if settings.index_refine > 0 and ev.dim else 0):
+            jobs = [j for j in _index_jobs(_directions(ev.candidates)) if j not in done]
+            if not jobs:
+                break
+            _expect(bar, 2 * settings.index_refine * len(jobs))
+            for rep, direction in jobs:
+                done.append((rep, direction))
+                for start in _starts(ev.candidates, rep, direction, 2 * template.radius):
+                    cost = _measure_cost(rep, direction, start)
+                    _refine(ev, start, cost, settings.index_refine, "index")
+        directions = _directions(ev.candidates)
+        timings["index_refine_s"] = time.perf_counter() - t
+    finally:
+        ev.stop_workers()
+        if bar is not None:
+            bar.close()
+    cands = ev.candidates
+    if not any(c.usable for c in cands):
+        n_reach = sum(c.reachable for c in cands)
+        raise HydromanipError(
+            f"no feasible placement among {len(cands)} candidates ({n_reach} reachable, "
+            f"{sum(c.feasible for c in cands)} feasible); reduce --radius, widen --box, or raise "
+            "the search effort (--grid, --maxiter)"
+        )
+    t = time.perf_counter()
+    config = dict(config or {})
+    finals: dict[int, Final] = {}
+
+    def final(c: Candidate) -> Final:
+        if c.index not in finals:
+            circle = replace(template, center=c.center, normal=c.normal)
+            summary, result = _full(arm, circle, task, power_pressure, config)
+            m = normalised_margins(arm, result.feasibility)
+            finals[c.index] = Final(
+                candidate=c,
+                circle=circle,
+                energy=float(summary["energy_per_lap_J"]["pump"]),
+                feasible=bool(summary["feasibility"]["feasible"]),
+                min_margin=float(m.min()),
+                measures=lap_means(result),
+            )
+        return finals[c.index]
+
+    # The energy optimum: the best usable candidate that stays feasible at the full settings.
+    ranked = sorted((c for c in cands if c.usable), key=lambda c: (c.energy, c.index))
+    optimum = None
+    for c in ranked[:8]:
+        f = final(c)
+        if f.feasible:
+            optimum = f
+            break
+    if optimum is None:
+        raise HydromanipError(
+            "the best placements found are feasible at the search rate but not at the full "
+            "rate; raise --margin or --search-rate"
+        )
+    reach = [c for c in cands if c.reachable]
+    feas = [c for c in cands if c.feasible]
+    table = {"all": spearman_table(reach), "feasible": spearman_table(feas)}
+    index_optima = [
+        _index_optimum(m, d["spearman"], d["basis"], cands, final, optimum)
+        for m, d in directions.items()
+    ]
+    paper = {
+        "text": _index_optimum("mpe_isotropy", -1.0, "paper text", cands, final, optimum),
+        "table2": [
+            _index_optimum(f"mpe_{m}", float(s), "paper Table 2", cands, final, optimum)
+            | {"paper_sign": s, "found_sign": _sign(table["feasible"][f"mpe_{m}"])}
+            for m, s in PAPER_TABLE2.items()
+        ],
+    }
+    timings["finals_s"] = time.perf_counter() - t
+    timings["total_s"] = time.perf_counter() - t0
+    return OptimizeResult(
+        template=template,
+        box=box,
+        settings=settings,
+        search_circle=ev.search,
+        candidates=cands,
+        optimum=optimum,
+        grid_best=grid_best,
+        spearman=table,
+        index_optima=index_optima,
+        paper=paper,
+        finals=finals,
+        timings=timings,
+        config=config,
+    )
+
+
+def _directions(cands: Sequence[Candidate]) -> dict[str, dict]:
+    """Per measure, the direction that lowers energy by the sign of its Spearman coefficient
+    over the feasible candidates (over all reachable ones if that has no sign)."""
+    feas = spearman_table([c for c in cands if c.feasible])
+    reach = spearman_table([c for c in cands if c.reachable])
+    out = {}
+    for m in MEASURE_NAMES:
+        rho, basis = feas[m], "feasible candidates"
+        if _direction(rho) is None:
+            rho, basis = reach[m], "reachable candidates"
+        out[m] = {"spearman": rho, "basis": basis, "direction": _direction(rho)}
+    return out
+
+
+_FLIP = {"min": "max", "max": "min"}
+
+
+def _index_jobs(directions: dict[str, dict]) -> list[tuple[str, str]]:
+    """The (family measure, direction) refinements that serve every index optimum asked for:
+    the data's direction of each measure and the paper's directions for MPE."""
+    wanted = [(m, d["direction"]) for m, d in directions.items() if d["direction"]]
+    wanted.append(("mpe_isotropy", "max"))  # the paper's text
+    wanted += [(f"mpe_{m}", "min" if s > 0 else "max") for m, s in PAPER_TABLE2.items()]
+    jobs = []
+    for m, direction in wanted:
+        name = m.rsplit("_", 1)[1]
+        rep = _family(m)
+        job = (rep, _FLIP[direction] if name in ("condition", "eccentricity") else direction)
+        if job not in jobs:
+            jobs.append(job)
+    return jobs
+
+
+def _measure_cost(measure: str, direction: str, start: Candidate):
+    """Cost of a candidate for optimising ``measure`` in ``direction`` (scaled by the start
+    value; 10, i.e. bad, where the measure is not finite)."""
+    sign = 1.0 if direction == "min" else -1.0
+    scale = abs(start.measures[measure]) or 1.0
+
+    def cost(c: Candidate) -> float:
+        v = c.measures[measure]
+        return sign * v / scale if math.isfinite(v) else 10.0
+
+    return cost
+
+
+def _expect(bar, more: int) -> None:
+    """Set the progress bar's total to what is done plus ``more`` (the next stage's budget)."""
+    if bar is not None:
+        bar.total = bar.n + more
+        bar.refresh()
+
+
+def _sign(rho: float | None) -> int:
+    return 0 if rho is None or abs(rho) < 1e-12 else int(np.sign(rho))
+
+
+def _starts(cands, measure: str, direction: str, spacing: float) -> list[Candidate]:
+    """Starts of the refinement of an index optimum: the best usable candidate for ``measure``
+    and the best one at least ``spacing`` [m] away from it (a measure may be as good at distant
+    placements: the paper's MVE does not see a rotation of joint 1)."""
+    best = _pick(cands, measure, direction)
+    if best is None:
+        return []
+    far = [c for c in cands if math.dist(c.center, best.center) >= spacing]
+    other = _pick(far, measure, direction)
+    return [best] if other is None else [best, other]
+
+
+#: Measure values within this fraction of their range over the usable candidates count as
+#: "as good as the index optimum" in the reported energy range.
+NEAR_BEST = 0.01
+
+
+def _near_best(cands, measure: str, best: Candidate, optimum: Final) -> dict:
+    """Energy ratios (search settings) over the usable candidates whose ``measure`` is within
+    :data:`NEAR_BEST` of its range from the best value: how well the measure pins the energy."""
+    pool = [c for c in cands if c.usable and math.isfinite(c.measures[measure])]
+    vals = np.array([c.measures[measure] for c in pool])
+    tol = NEAR_BEST * float(np.ptp(vals))
+    near = [c for c in pool if abs(c.measures[measure] - best.measures[measure]) <= tol]
+    ratios = [c.energy / optimum.candidate.energy for c in near]
+    return {
+        "tolerance": tol,
+        "count": len(near),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+    }
+
+
+def _index_optimum(measure, rho, basis, cands, final, optimum: Final) -> dict:
+    """The usable candidate optimising ``measure`` in the direction that ``rho`` says lowers
+    energy, re-run at the full settings."""
+    direction = _direction(rho)
+    row = {"measure": measure, "basis": basis, "spearman": rho, "direction": direction}
+    c = _pick(cands, measure, direction) if direction else None
+    if c is None:
+        return row | {"center_m": None, "energy_per_lap_J": None, "ratio_to_optimum": None}
+    f = final(c)
+    return row | {
+        "candidate": c.index,
+        "center_m": list(c.center),
+        "normal": list(c.normal),
+        "value": f.measures[measure],
+        "value_search": c.measures[measure],
+        "energy_per_lap_J": f.energy,
+        "ratio_to_optimum": f.energy / optimum.energy,
+        "feasible": f.feasible,
+        "is_optimum": c.index == optimum.candidate.index,
+        "near_best": _near_best(cands, measure, c, optimum),
+    }
+
+
+# --- outputs ------------------------------------------------------------------------------
+
+
+def run_circle_args(circle: Circle) -> list[str]:
+    """The ``run_circle.py`` options that reproduce ``circle`` exactly (repr of each float)."""
+    args = ["--center", *map(repr, circle.center), "--radius", repr(circle.radius)]
+    args += ["--normal", *map(repr, circle.normal), "--period", repr(circle.period)]
+    return [*args, "--laps", str(circle.laps), "--rate", repr(circle.rate)]
+
+
+def _final_dict(f: Final, cli_args: Sequence[str]) -> dict:
+    c = f.candidate
+    return {
+        "candidate": c.index,
+        "stage": c.stage,
+        "center_m": list(c.center),
+        "normal": list(c.normal),
+        "tilt_deg": [math.degrees(a) for a in c.tilt],
+        "energy_per_lap_J": f.energy,
+        "energy_per_lap_search_J": c.energy,
+        "search_relative_difference": (c.energy - f.energy) / f.energy,
+        "feasible": f.feasible,
+        "min_normalised_margin": f.min_margin,
+        "measures": f.measures,
+        "run_circle_args": [*cli_args, *run_circle_args(f.circle)],
+    }
+
+
+def _faces(r: OptimizeResult) -> list[str]:
+    """The bounds of the search the energy optimum lies on (centre box faces, tilt limits)."""
+    c = r.optimum.candidate
+    faces = box_faces(r.box, c.center)
+    t = math.radians(r.settings.tilt_deg)
+    for axis, angle in zip("xy", c.tilt, strict=True):
+        if t > 0 and abs(angle) >= t * (1 - 1e-3):
+            faces.append(f"tilt about {axis} {'max' if angle > 0 else 'min'}")
+    return faces
+
+
+def _circle_dict(c: Circle) -> dict:
+    return {
+        "center_m": list(c.center),
+        "radius_m": c.radius,
+        "normal": list(c.normal),
+        "period_s": c.period,
+        "laps": c.laps,
+        "rate_Hz": c.rate,
+    }
+
+
+def _summary(r: OptimizeResult) -> dict:
+    cands = r.candidates
+    cli_args = r.config.get("cli_args", [])
+    diffs = [abs(f.candidate.energy - f.energy) / f.energy for f in r.finals.values()]
+    stages = {}
+    for c in cands:
+        stages[c.stage] = stages.get(c.stage, 0) + 1
+    best_index = min(
+        (row for row in r.index_optima if row["ratio_to_optimum"] is not None),
+        key=lambda row: row["ratio_to_optimum"],
+        default=None,
+    )
+    return {
+        "config": {k: v for k, v in r.config.items() if k != "cli_args"},
+        "task": _circle_dict(r.template),
+        "search": {
+            "box": r.box.as_dict(),
+            "tilt_max_deg": r.settings.tilt_deg,
+            "settings": {
+                "grid": r.settings.grid,
+                "popsize": r.settings.popsize,
+                "maxiter": r.settings.maxiter,
+                "refine": r.settings.refine,
+                "margin": r.settings.margin,
+                "seed": r.settings.seed,
+                "workers": r.settings.workers,
+            },
+            "search_rate_Hz": r.search_circle.rate,
+            "search_laps": r.search_circle.laps,
+            "evaluations": len(cands),
+            "per_stage": stages,
+            "reachable": sum(c.reachable for c in cands),
+            "feasible": sum(c.feasible for c in cands),
+            "usable": sum(c.usable for c in cands),
+            "max_search_vs_full_relative_difference": max(diffs),
+            "timings_s": r.timings,
+        },
+        "energy_optimum": _final_dict(r.optimum, cli_args) | {"on_box_faces": _faces(r)},
+        "grid_best": None
+        if r.grid_best is None
+        else {
+            "candidate": r.grid_best.index,
+            "center_m": list(r.grid_best.center),
+            "energy_per_lap_search_J": r.grid_best.energy,
+            "ratio_to_optimum_search": r.grid_best.energy / r.optimum.candidate.energy,
+        },
+        "spearman": {
+            "note": "rank correlation of each measure's lap mean with the pump energy per lap "
+            "across candidate placements; 'feasible' decides the directions of the index optima",
+            "n_all": sum(c.reachable for c in cands),
+            "n_feasible": sum(c.feasible for c in cands),
+            "all": r.spearman["all"],
+            "feasible": r.spearman["feasible"],
+        },
+        "index_optima": r.index_optima,
+        "best_index": None if best_index is None else best_index["measure"],
+        "paper": r.paper,
+        "finalists": [_final_dict(f, cli_args) for f in r.finals.values()],
+    }
+
+
+CSV_COLUMNS = (
+    "index",
+    "stage",
+    "x",
+    "y",
+    "z",
+    "tilt_x_deg",
+    "tilt_y_deg",
+    "nx",
+    "ny",
+    "nz",
+    "reachable",
+    "feasible",
+    "usable",
+    "min_margin",
+    "energy_per_lap_J",
+    *MEASURE_NAMES,
+)
+
+
+def candidate_rows(cands: Sequence[Candidate]) -> list[list]:
+    """One row per candidate, in :data:`CSV_COLUMNS` order."""
+    rows = []
+    for c in cands:
+        rows.append(
+            [
+                c.index,
+                c.stage,
+                *c.center,
+                *(math.degrees(a) for a in c.tilt),
+                *c.normal,
+                int(c.reachable),
+                int(c.feasible),
+                int(c.usable),
+                c.min_margin,
+                c.energy,
+                *(c.measures[m] for m in MEASURE_NAMES),
+            ]
+        )
+    return rows
+
+
+def write_outputs(result: OptimizeResult, out: str | os.PathLike) -> dict:
+    """Write ``summary.json`` and ``candidates.csv`` into ``out``; return the summary."""
+    import csv
+
+    from hydromanip.io.output import atomic_path, write_json
+
+    out = Path(out)
+    summary = result.as_dict()
+    with atomic_path(out / "candidates.csv") as tmp, tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for row in candidate_rows(result.candidates):
+            w.writerow([repr(v) if isinstance(v, float) else v for v in row])
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def format_report(summary: dict) -> str:
+    """The short terminal report of a search."""
+    s, opt = summary["search"], summary["energy_optimum"]
+    c = ", ".join(f"{v:.3f}" for v in opt["center_m"])
+    lines = [
+        f"{s['evaluations']} placements evaluated at {s['search_rate_Hz']:g} Hz x "
+        f"{s['search_laps']} lap ({s['reachable']} reachable, {s['feasible']} feasible) in "
+        f"{s['timings_s']['total_s']:.1f} s",
+        f"energy optimum: centre ({c}) m"
+        + (
+            f", tilt {opt['tilt_deg'][0]:.1f}/{opt['tilt_deg'][1]:.1f} deg"
+            if s["tilt_max_deg"]
+            else ""
+        )
+        + f": pump energy {opt['energy_per_lap_J']:.5g} J per lap, feasible: "
+        + ("yes" if opt["feasible"] else "NO"),
+    ]
+    if opt["on_box_faces"]:
+        lines.append(
+            "warning: the optimum lies on a bound of the search "
+            f"({', '.join(opt['on_box_faces'])}); a better placement may lie beyond it: widen "
+            "--box or --tilt"
+        )
+    if summary["grid_best"]:
+        g = summary["grid_best"]
+        lines.append(
+            f"best of the y = 0 grid: {g['energy_per_lap_search_J']:.5g} J per lap "
+            f"({100 * (g['ratio_to_optimum_search'] - 1):+.2f} % vs the optimum)"
+        )
+    lines.append(
+        f"{'measure':<20}{'Spearman (feasible)':>20}{'(all)':>8}  best at   energy / optimum "
+        f"(range as good, {100 * NEAR_BEST:g} %)"
+    )
+    sp = summary["spearman"]
+    for row in summary["index_optima"]:
+        m = row["measure"]
+        rf, ra = sp["feasible"][m], sp["all"][m]
+        ratio, near = row["ratio_to_optimum"], row.get("near_best")
+        span = (
+            f"  ({near['ratio_min']:.3f}-{near['ratio_max']:.3f}, {near['count']})" if near else ""
+        )
+        lines.append(
+            f"{m:<20}{_f(rf, '+.3f'):>20}{_f(ra, '+.3f'):>8}  {row['direction'] or '-':<8}"
+            f"  {_f(ratio, '.4f')}{span}"
+        )
+    t = summary["paper"]["text"]
+    lines.append(
+        f"paper's text (MPE isotropy up = power down): energy / optimum "
+        f"{_f(t['ratio_to_optimum'], '.4f')}"
+    )
+    t2 = ", ".join(
+        f"{row['measure']} {_f(row['ratio_to_optimum'], '.4f')}"
+        for row in summary["paper"]["table2"]
+    )
+    lines.append(f"paper's Table 2 directions: energy / optimum {t2}")
+    return "\n".join(lines)
+
+
+def _f(v, spec: str) -> str:
+    return "-" if v is None else format(v, spec)

@@ -1,0 +1,1 @@
+"""Visualisation: figures, the 3D scene and the live viewer."""

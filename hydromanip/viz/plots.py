@@ -1,0 +1,773 @@
+"""Figures of a run, in the spirit of the paper's Figures 6-11.
+
+Every figure is a :class:`matplotlib.figure.Figure` drawn on an Agg canvas, never
+through ``matplotlib.pyplot``, so importing or using this module opens no window
+and leaves the caller's matplotlib backend alone (it works in a notebook, on a
+headless server and under any ``MPLBACKEND``).
+
+The input is the run's timeseries as columns named exactly as in DESIGN.md
+("Interfaces the checks rely on"), SI units. The plots convert at the edge:
+angles to degrees, forces to kN, pressures to MPa, powers to kW. The number of
+joints and cylinders is read from the columns (``q1, q2, ...`` until one is
+missing; ``F1, F2, ...``). A missing column drops the line it feeds, a panel
+with no line left is dropped, and a figure with no panel left is not written.
+
+Normalised signals are divided by their maximum over the run, taken over the
+finite samples only; non-finite samples (e.g. an infinite condition number at a
+singular configuration) are not drawn.
+
+matplotlib is imported when the first figure is made, not with this module, so that
+:class:`FigureWriter` can fork a process that imports it while the caller computes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import pickle
+import signal
+import threading
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hydromanip.errors import HydromanipError, InputError, OutputError, closest
+from hydromanip.io.output import atomic_path, make_dir
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = ["FIGURE_NAMES", "FigureWriter", "build_figure", "normalise_by_max", "write_figures"]
+
+FIGURE_NAMES: tuple[str, ...] = (
+    "ee_path.png",
+    "joint_angles.png",
+    "cylinder_forces_pressures.png",
+    "power.png",
+    "measures.png",
+    "power_determinants.png",
+    "correlation.png",
+)
+"""File names of the figures, in the order :func:`write_figures` writes them."""
+
+_MEASURES = (
+    ("yoshikawa", "Yoshikawa measure", r"$\Sigma_Y$"),
+    ("condition", "Condition number", r"$\Sigma_C$"),
+    ("isotropy", "Isotropy index", r"$\Sigma_I$"),
+    ("eccentricity", "Eccentricity", r"$\Sigma_E$"),
+)
+_ELLIPSOIDS = (
+    ("mve", "MVE", {"color": "tab:blue", "lw": 2.2}),
+    ("mfe", "MFE", {"color": "tab:orange", "ls": "--"}),
+    ("mpe", "MPE", {"color": "tab:green", "lw": 2.2}),
+    ("mpe_nl", "MPE nonlinear", {"color": "tab:red", "ls": ":", "lw": 1.8}),
+)
+_REF = {"color": "k", "ls": "--", "lw": 1.0}
+_TOTAL = {"color": "k", "lw": 2.0}
+_DPI = 110
+_WIDTH = 11.0  # inches
+_ROW_HEIGHT = 2.4  # inches per row of panels
+
+
+def normalise_by_max(y: Iterable[float], *, absolute: bool = False) -> np.ndarray:
+    """Divide a signal by its maximum over the finite samples.
+
+    Args:
+        y: The signal (any 1-D array-like of numbers).
+        absolute: Divide by the maximum absolute value instead (for signed
+            signals such as determinants); the result then lies in [-1, 1].
+
+    Returns:
+        A new float array; non-finite samples become NaN (matplotlib leaves
+        them out). A signal that is nowhere positive is divided by its maximum
+        absolute value; one with no finite non-zero sample is returned
+        unscaled.
+    """
+    out = np.array(y, dtype=float)
+    out[~np.isfinite(out)] = np.nan
+    finite = out[np.isfinite(out)]
+    if finite.size == 0:
+        return out
+    scale = np.max(finite)
+    if absolute or scale <= 0:
+        scale = np.max(np.abs(finite))
+    return out / scale if scale > 0 else out
+
+
+class _Columns:
+    """Read-only access to the timeseries with checks and unit scaling."""
+
+    def __init__(self, ts: Mapping[str, Any]):
+        self._ts = ts
+        self.t: np.ndarray | None = None
+        self.t = self.get("t")
+
+    def get(self, name: str, scale: float = 1.0) -> np.ndarray | None:
+        """Return column ``name`` times ``scale`` (inf as NaN), or None if absent."""
+        if name not in self._ts:
+            return None
+        y = np.asarray(self._ts[name], dtype=float)
+        if y.ndim != 1:
+            raise InputError(f"timeseries column {name!r} has shape {y.shape}; give a 1-D array")
+        if self.t is not None and y.shape != self.t.shape:
+            raise InputError(
+                f"timeseries column {name!r} has {y.size} samples but 't' has {self.t.size}; "
+                "give every column one value per sample"
+            )
+        y = y * scale
+        y[~np.isfinite(y)] = np.nan
+        return y
+
+    def count(self, *prefixes: str) -> int:
+        """Return how many of ``prefix1, prefix2, ...`` exist, the most over ``prefixes``."""
+
+        def one(prefix: str) -> int:
+            i = 0
+            while f"{prefix}{i + 1}" in self._ts:
+                i += 1
+            return i
+
+        return max(one(p) for p in prefixes)
+
+
+@dataclass(frozen=True)
+class _Panel:
+    """One axes of lines vs t: title, y label with units, (label, y, style) lines."""
+
+    title: str
+    ylabel: str
+    lines: tuple[tuple[str, np.ndarray, Mapping[str, Any]], ...]
+    shade: np.ndarray | None = None  # the `feasible` column, to shade its zeros
+
+
+def _panel(
+    cols: _Columns,
+    title: str,
+    ylabel: str,
+    lines: Iterable[tuple[str, np.ndarray | None, Mapping[str, Any]]],
+    shade: np.ndarray | None = None,
+) -> _Panel | None:
+    """Return a panel of the lines whose data exist, or None if none do (or no t)."""
+    kept = tuple((label, y, style) for label, y, style in lines if y is not None)
+    if cols.t is None or not kept:
+        return None
+    return _Panel(title, ylabel, kept, shade)
+
+
+def _plot_lines(ax: Axes, t: np.ndarray, panel: _Panel) -> None:
+    """Draw a panel: its lines vs t, infeasible stretches shaded, labels and legend."""
+    for label, y, style in panel.lines:
+        ax.plot(t, y, label=label, **style)
+    if panel.shade is not None:
+        _shade_infeasible(ax, t, panel.shade)
+    ax.set(title=panel.title, xlabel="t [s]", ylabel=panel.ylabel)
+    if t.size > 1:
+        ax.set_xlim(t[0], t[-1])
+    ax.grid(alpha=0.3)
+    # Outside the axes, so a legend never hides data (the right margin holds them).
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+
+
+def _shade_infeasible(ax: Axes, t: np.ndarray, feasible: np.ndarray) -> None:
+    """Shade the stretches of samples where ``feasible`` is 0."""
+    bad = np.concatenate(([0], (feasible == 0).astype(np.int8), [0]))
+    edges = np.flatnonzero(np.diff(bad))
+    for k, (start, stop) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        ax.axvspan(
+            t[start],
+            t[min(stop, t.size - 1)],
+            color="tab:red",
+            alpha=0.15,
+            lw=0,
+            label="infeasible (feasible = 0)" if k == 0 else "_nolegend_",
+        )
+
+
+def _new_figure(nrows: int, title: str) -> Figure:
+    """Return an empty figure on an Agg canvas, sized for ``nrows`` rows of panels."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    height = 1.0 + _ROW_HEIGHT * nrows
+    fig = Figure(figsize=(_WIDTH, height), dpi=_DPI)
+    # Fixed margins (the right one holds the legends): a constrained layout costs more than
+    # drawing the whole figure, and these panels all have the same shape.
+    fig.subplots_adjust(
+        left=0.08, right=0.80, top=1 - 0.85 / height, bottom=0.5 / height, hspace=0.75, wspace=0.5
+    )
+    FigureCanvasAgg(fig)
+    fig.suptitle(title, fontweight="bold")
+    return fig
+
+
+def _grid_figure(cols: _Columns, grid: list[list[_Panel | None]], title: str) -> Figure | None:
+    """Lay panels out in a grid, dropping empty rows and columns; None if all empty."""
+    rows = [row for row in grid if any(row)]
+    keep = [j for j in range(max((len(r) for r in rows), default=0)) if any(r[j] for r in rows)]
+    if not keep:
+        return None
+    fig = _new_figure(len(rows), title)
+    axes = fig.subplots(len(rows), len(keep), squeeze=False)
+    for i, row in enumerate(rows):
+        for k, j in enumerate(keep):
+            if row[j] is None:
+                axes[i, k].set_visible(False)
+            else:
+                _plot_lines(axes[i, k], cols.t, row[j])
+    return fig
+
+
+def _fig_ee_path(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
+    """Fig. 6: x, y, z and their reference vs t, and the path in the x-y and x-z planes."""
+    coord = [
+        _panel(
+            cols,
+            f"End effector {a}",
+            f"{a} [m]",
+            [(a, cols.get(a), {"color": "tab:blue"}), (f"{a}_ref", cols.get(f"{a}_ref"), _REF)],
+        )
+        for a in "xyz"
+    ]
+    coord = [p for p in coord if p is not None]
+    planes = []
+    for h, v in (("x", "y"), ("x", "z")):
+        lines = [
+            (label, cols.get(h + suffix), cols.get(v + suffix), style)
+            for label, suffix, style in (
+                ("end effector", "", {"color": "tab:blue", "lw": 2.0}),
+                ("reference", "_ref", _REF),
+            )
+        ]
+        lines = [line for line in lines if line[1] is not None and line[2] is not None]
+        if lines:
+            planes.append((h, v, lines))
+    if not coord and not planes:
+        return None
+    fig = _new_figure(3, "End-effector path (cf. paper Fig. 6)")
+    ncols = int(bool(coord)) + int(bool(planes))
+    # Six grid rows share the panels; the gaps between them are in units of one grid row.
+    gs = fig.add_gridspec(6, ncols, width_ratios=[1.5, 1] if ncols == 2 else None, hspace=2.2)
+    for j, panel in enumerate(coord):
+        k = 6 // len(coord)
+        _plot_lines(fig.add_subplot(gs[j * k : (j + 1) * k, 0]), cols.t, panel)
+    for j, (h, v, lines) in enumerate(planes):
+        k = 6 // len(planes)
+        ax = fig.add_subplot(gs[j * k : (j + 1) * k, ncols - 1])
+        for label, hh, vv, style in lines:
+            ax.plot(hh, vv, label=label, **style)
+        ax.set(title=f"Path in the {h}-{v} plane", xlabel=f"{h} [m]", ylabel=f"{v} [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
+    return fig
+
+
+def _fig_joint_angles(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
+    """Fig. 7: joint angles in degrees vs t."""
+    n = cols.count("q")
+    lines = [(f"q{i}", cols.get(f"q{i}", math.degrees(1.0)), {}) for i in range(1, n + 1)]
+    panel = _panel(cols, "Joint angles", "q [deg]", lines)
+    return _grid_figure(cols, [[panel]], "Joint angles (cf. paper Fig. 7)")
+
+
+def _fig_forces_pressures(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
+    """Figs. 8/9: per cylinder, the force [kN] and both chamber pressures [MPa] vs t."""
+    feasible = cols.get("feasible")
+    grid = [
+        [
+            _panel(
+                cols, f"Cylinder {i}: force", "F [kN]", [(f"F{i}", cols.get(f"F{i}", 1e-3), {})]
+            ),
+            _panel(
+                cols,
+                f"Cylinder {i}: chamber pressures",
+                "p [MPa]",
+                [
+                    (f"pA{i} (cap side)", cols.get(f"pA{i}", 1e-6), {"color": "tab:purple"}),
+                    (f"pB{i} (rod side)", cols.get(f"pB{i}", 1e-6), {"color": "tab:brown"}),
+                ],
+                feasible,
+            ),
+        ]
+        for i in range(1, cols.count("F", "pA", "pB") + 1)
+    ]
+    return _grid_figure(cols, grid, "Cylinder forces and pressures (cf. paper Figs. 8 and 9)")
+
+
+def _fig_power(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
+    """Pump power per cylinder and in total; total mechanical, hydraulic and pump power."""
+    per_cylinder = [
+        (f"P_pump{i}", cols.get(f"P_pump{i}", 1e-3), {}) for i in range(1, cols.count("P_pump") + 1)
+    ]
+    total_pump = ("P_pump (total)", cols.get("P_pump", 1e-3), _TOTAL)
+    totals = [
+        ("P_mech (mechanical)", cols.get("P_mech", 1e-3), {"color": "tab:blue"}),
+        ("P_hyd (hydraulic, at the inlets)", cols.get("P_hyd", 1e-3), {"color": "tab:orange"}),
+        total_pump,
+    ]
+    grid = [
+        [_panel(cols, "Pump power per cylinder", "P [kW]", [*per_cylinder, total_pump])],
+        [_panel(cols, "Total powers", "P [kW]", totals)],
+    ]
+    return _grid_figure(cols, grid, "Power (cf. paper Fig. 9)")
+
+
+def _fig_measures(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
+    """Fig. 10: the four measures of each ellipsoid, normalised by their max."""
+
+    def norm(name: str) -> np.ndarray | None:
+        y = cols.get(name)
+        return None if y is None else normalise_by_max(y)
+
+    grid = [
+        [
+            _panel(
+                cols,
+                title,
+                f"{symbol} / max [-]",
+                [(label, norm(f"{prefix}_{key}"), style) for prefix, label, style in _ELLIPSOIDS],
+            )
+        ]
+        for key, title, symbol in _MEASURES
+    ]
+    return _grid_figure(
+        cols,
+        grid,
+        "Manipulability measures, each normalised by max over the run (cf. paper Fig. 10)",
+    )
+
+
+def _fig_power_determinants(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
+    """Fig. 11: total pump power beside det J and det K_L, normalised by max |.|."""
+    feasible = cols.get("feasible")
+    pump = cols.get("P_pump", 1e-3)
+
+    def norm(y: np.ndarray | None) -> np.ndarray | None:
+        return None if y is None else normalise_by_max(y, absolute=True)
+
+    grid = [
+        [_panel(cols, "Total pump power", "P_pump [kW]", [("P_pump", pump, _TOTAL)], feasible)],
+        [
+            _panel(
+                cols,
+                "Pump power and determinants, each normalised by max |.|",
+                "signal / max|signal| [-]",
+                [
+                    ("P_pump", norm(pump), _TOTAL),
+                    (r"$\det J$", norm(cols.get("det_J")), {"color": "tab:blue"}),
+                    (r"$\det K_L$", norm(cols.get("det_KL")), {"color": "tab:green"}),
+                ],
+                feasible,
+            )
+        ],
+    ]
+    return _grid_figure(
+        cols, grid, "Pump power and determinants of the mapping matrices (cf. paper Fig. 11)"
+    )
+
+
+def _fig_correlation(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
+    """Spearman coefficient of each MPE measure vs pump power, with Table 2's sign."""
+    if not table2:
+        return None
+
+    def num(value: Any) -> float:
+        return math.nan if value is None else float(value)
+
+    def sign(value: Any) -> str:
+        return "n/a" if value is None else {1: "+", -1: "−", 0: "0"}.get(int(value), str(value))
+
+    x = np.arange(len(table2))
+    width = 0.38
+    fig = _new_figure(2, "MPE measures vs total pump power: data and the paper's Table 2")
+    ax = fig.add_subplot()
+    for offset, key, label, color in (
+        (-width / 2, "linear", "MPE (linear power map)", "tab:green"),
+        (width / 2, "nonlinear", "MPE nonlinear", "tab:red"),
+    ):
+        rho = np.array([num(row.get(f"spearman_{key}")) for row in table2])
+        ax.bar(x + offset, np.nan_to_num(rho), width, label=label, color=color)
+        for xi in x[np.isnan(rho)]:
+            ax.text(xi + offset, 0.02, "n/a", ha="center", va="bottom", fontsize="small")
+    paper = [num(row.get("paper_sign")) for row in table2]
+    ax.plot(x, paper, "kD", ms=9, label="paper Table 2 sign (±1)")
+    ax.axhline(0.0, color="k", lw=0.8)
+    labels = [
+        f"{row.get('measure', '?')}\npaper {sign(row.get('paper_sign'))}, found "
+        f"{sign(row.get('found_sign_linear'))} / {sign(row.get('found_sign_nonlinear'))}"
+        for row in table2
+    ]
+    ax.set_xticks(x, labels)
+    ax.set(
+        ylim=(-1.15, 1.15),
+        xlabel="measure (signs found: linear / nonlinear)",
+        ylabel="Spearman ρ with P_pump [-]",
+        title="Spearman rank correlation of each measure with total pump power",
+    )
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize="small")
+    return fig
+
+
+_BUILDERS: dict[str, Callable[[_Columns, Sequence[Mapping] | None], Figure | None]] = dict(
+    zip(
+        FIGURE_NAMES,
+        (
+            _fig_ee_path,
+            _fig_joint_angles,
+            _fig_forces_pressures,
+            _fig_power,
+            _fig_measures,
+            _fig_power_determinants,
+            _fig_correlation,
+        ),
+        strict=True,
+    )
+)
+
+
+def build_figure(
+    name: str, ts: Mapping[str, np.ndarray], *, table2: Sequence[Mapping] | None = None
+) -> Figure | None:
+    """Build one figure without writing it.
+
+    Args:
+        name: One of :data:`FIGURE_NAMES`, e.g. ``"measures.png"``.
+        ts: The timeseries columns, named as in DESIGN.md, SI units.
+        table2: Rows of the paper's Table 2 beside the signs found (see
+            :func:`write_figures`); only ``"correlation.png"`` uses it.
+
+    Returns:
+        The figure (on an Agg canvas, not registered with pyplot), or None when
+        none of the columns it needs are present.
+
+    Raises:
+        InputError: ``name`` is not a figure name, or a column is not 1-D or
+            has another length than ``t``.
+    """
+    if name not in _BUILDERS:
+        raise InputError(
+            f"unknown figure {name!r}{closest(name, FIGURE_NAMES)}; "
+            f"choose one of: {', '.join(FIGURE_NAMES)}"
+        )
+    return _BUILDERS[name](_Columns(ts), table2)
+
+
+def write_figures(
+    ts: Mapping[str, np.ndarray],
+    out_dir: Path,
+    *,
+    table2: Sequence[Mapping] | None = None,
+) -> list[Path]:
+    """Write the run's figures as PNG files into ``out_dir``.
+
+    The figures are those of :data:`FIGURE_NAMES`: end-effector path (paper
+    Fig. 6), joint angles (Fig. 7), cylinder forces and pressures (Figs. 8/9),
+    powers, manipulability measures normalised by their max (Fig. 10), pump
+    power beside det J and det K_L with infeasible samples shaded (Fig. 11),
+    and, only with ``table2``, the Spearman coefficients of the MPE measures
+    against pump power with the paper's Table 2 signs. Each file is written
+    atomically, so an earlier version is replaced whole or left untouched. A
+    figure that cannot be drawn from ``ts`` (or ``correlation.png`` without
+    ``table2``) is not written, and a file of that name left in ``out_dir`` by
+    an earlier run is removed, so the directory always shows one run.
+
+    Args:
+        ts: The timeseries columns, named as in DESIGN.md ("Interfaces the
+            checks rely on"), SI units. Joints and cylinders are counted from
+            the columns present; missing columns skip the lines and panels
+            they feed.
+        out_dir: Directory to write into; created if missing.
+        table2: Rows with keys ``"measure"``, ``"paper_sign"`` (+1/-1),
+            ``"found_sign_linear"``, ``"found_sign_nonlinear"``,
+            ``"spearman_linear"`` and ``"spearman_nonlinear"`` (values may be
+            None).
+
+    Returns:
+        The paths written, in the order of :data:`FIGURE_NAMES`.
+
+    Raises:
+        InputError: A column is not 1-D or has another length than ``t``.
+        OutputError: ``out_dir`` or a file in it cannot be written.
+    """
+    out_dir = make_dir(out_dir)
+    cols = _Columns(ts)
+    done = draw_in_turns(_BY_COST, lambda name: _write_one(name, cols, table2, out_dir), out_dir)
+    return [done[name] for name in FIGURE_NAMES if done[name] is not None]
+
+
+def _write_one(name: str, cols: _Columns, table2: Sequence[Mapping] | None, out_dir: Path):
+    """Write figure ``name`` into ``out_dir`` and return its path; if it cannot be drawn,
+    remove a stale file of that name and return None."""
+    path = out_dir / name
+    fig = _BUILDERS[name](cols, table2)
+    if fig is None:
+        try:
+            path.unlink(missing_ok=True)
+        except OSError as exc:
+            raise OutputError(
+                f"cannot remove the stale figure {path}: {exc.strerror}; remove it by hand"
+            ) from exc
+        return None
+    with atomic_path(path) as tmp:
+        # zlib level 1: ~0.1 s less than the default level 6 over the figures, files ~10 % larger
+        fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
+    return path
+
+
+# --- drawing in forked processes ----------------------------------------------------------
+
+#: How many processes :func:`draw_in_turns` (so :func:`write_figures`) draws in by default:
+#: 1, except in the process of a :class:`FigureWriter`, which sets it to the cores it may use
+#: (at most 2).
+_PROCESSES = 1
+
+#: The figures from the slowest to draw to the quickest (the default circle's): the processes
+#: of :func:`write_figures` take them in this order, each the next one not taken yet.
+_BY_COST = (
+    "cylinder_forces_pressures.png",
+    "measures.png",
+    "ee_path.png",
+    "power.png",
+    "power_determinants.png",
+    "correlation.png",
+    "joint_angles.png",
+)
+
+
+def draw_in_turns(
+    names: Sequence[str],
+    draw_one: Callable[[str], Path | None],
+    out_dir: Path,
+    processes: int | None = None,
+) -> dict[str, Path | None]:
+    """``draw_one(name)`` (the path written, or None) of every name, here or, with
+    ``processes`` > 1 (default: as many as this process may use, see :class:`FigureWriter`),
+    here and in a second process forked now (POSIX), the two taking the names in turns in
+    the order given (put the slowest first). ``out_dir`` is named in the error if the second
+    process dies."""
+    import multiprocessing as mp
+
+    processes = _PROCESSES if processes is None else processes
+    if processes < 2 or "fork" not in mp.get_all_start_methods():
+        return {name: draw_one(name) for name in names}
+    ctx = mp.get_context("fork")
+    turn = ctx.Value("i", 0)
+    inbox, outbox = ctx.Pipe(duplex=False)
+    helper = ctx.Process(target=_help_draw, args=(outbox, names, draw_one, turn))
+    # No SIGTERM between the fork and the `try` that ends the helper: it would outlive us.
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    try:
+        with contextlib.suppress(OSError):  # cannot fork (no memory, no process slots): alone
+            helper.start()
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        outbox.close()
+        done = _take_turns(names, draw_one, turn)
+        if helper.pid is not None:
+            done |= _reply(inbox, helper, out_dir)
+            helper.join()
+        return done
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        inbox.close()
+        _end(helper)
+
+
+def _take_turns(names: Sequence[str], draw_one, turn) -> dict[str, Path | None]:
+    """Draw the next of ``names`` that no process has taken, until none is left; on an
+    error, leave none for the others either."""
+    done = {}
+    while True:
+        with turn.get_lock():
+            k = turn.value
+            turn.value = k + 1
+        if k >= len(names):
+            return done
+        try:
+            done[names[k]] = draw_one(names[k])
+        except BaseException:
+            with turn.get_lock():
+                turn.value = len(names)
+            raise
+
+
+def _help_draw(outbox, names: Sequence[str], draw_one, turn) -> None:
+    """The second process of :func:`draw_in_turns`."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+    _answer(outbox, lambda: _take_turns(names, draw_one, turn))
+
+
+def _answer(outbox, work: Callable[[], Any]) -> None:
+    """Send ``("ok", work())``, or ``("error", exception)`` where a hydromanip error travels as
+    it is and any other as a RuntimeError holding its traceback."""
+    try:
+        reply = ("ok", work())
+    except Exception as exc:
+        try:
+            portable = isinstance(exc, HydromanipError) and pickle.loads(pickle.dumps(exc))
+        except Exception:
+            portable = None
+        reply = ("error", portable or RuntimeError("".join(traceback.format_exception(exc))))
+    with contextlib.suppress(OSError):  # the caller has gone: nobody to tell
+        outbox.send(reply)
+
+
+def _reply(inbox, process, out_dir: Path):
+    """The value ``process`` (drawing into ``out_dir``) sent with :func:`_answer`; its error is
+    raised here, and so is an OutputError if it ended without a word (e.g. killed)."""
+    try:
+        status, value = inbox.recv()
+    except EOFError:
+        process.join()
+        code = process.exitcode
+        how = f"signal {-code}" if code is not None and code < 0 else f"status {code}"
+        raise OutputError(
+            f"cannot write {out_dir}: the process drawing the figures ended with {how}; free "
+            "space or choose another --out directory",
+            path=str(out_dir),
+        ) from None
+    if status == "error":
+        raise value
+    return value
+
+
+def _end(process) -> None:
+    """Stop ``process`` if it still runs (SIGTERM) and reap it (if it was started)."""
+    if process.pid is None:
+        return
+    if process.is_alive():
+        process.terminate()
+    process.join()
+
+
+def _exit_on_sigterm(signum, frame) -> None:
+    """End the processes this one started, then this one, at once (no unwinding: a half-written
+    figure is left in the staging directory, which its owner removes)."""
+    import multiprocessing as mp
+
+    for child in mp.active_children():
+        _end(child)
+    os._exit(128 + signum)
+
+
+def _serve(inbox, outbox, theirs, processes: int, draw: Callable) -> None:
+    """The process of a :class:`FigureWriter`: import matplotlib, then draw the job it gets."""
+    for conn in theirs:  # the caller's ends: without them, a caller gone is seen as EOF
+        conn.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the caller's, who then ends us
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    global _PROCESSES
+    _PROCESSES = processes
+    try:
+        _new_figure(1, "")  # imports matplotlib
+        failed = None
+    except Exception as exc:
+        failed = exc
+    try:
+        data, out_dir, kwargs = inbox.recv()
+    except EOFError:
+        return
+
+    def work():
+        if failed is not None:
+            raise failed
+        return draw(data, out_dir, **kwargs)
+
+    _answer(outbox, work)
+
+
+class FigureWriter:
+    """:func:`write_figures` (or ``draw``) in a forked process made before its data exist.
+
+    Importing matplotlib and drawing cost more than the rest of a run. Made first, the
+    process imports matplotlib while the caller computes; :meth:`writing` then hands it the
+    timeseries, and it draws (with a second process forked then, on 2 or more cores) while the
+    caller writes its other files. Ctrl-C reaches the caller only; leaving the ``with`` block
+    ends the processes. Without fork (not POSIX) or with ``processes=0``, the figures are
+    drawn in the caller, when the :meth:`writing` block ends.
+
+    Args:
+        processes: How many processes draw (default: 2 with 2 or more cores, else 1).
+        draw: ``draw(data, out_dir, **kwargs)`` writes the figures of ``data`` and returns
+            their paths; default :func:`write_figures` (the run's timeseries). One that
+            draws through :func:`draw_in_turns` (as the workspace map's) uses the
+            ``processes`` too.
+    """
+
+    def __init__(self, processes: int | None = None, draw: Callable | None = None):
+        import multiprocessing as mp
+
+        if processes is None:
+            processes = min(2, os.cpu_count() or 1)
+        self._draw = draw or write_figures
+        self.written: list[Path] | None = None  #: the paths drawn, once writing() has ended
+        self._process = self._sender = None
+        if processes < 1 or "fork" not in mp.get_all_start_methods():
+            return
+        ctx = mp.get_context("fork")
+        self._inbox, outbox = ctx.Pipe(duplex=False)
+        inbox, self._outbox = ctx.Pipe(duplex=False)
+        process = ctx.Process(
+            target=_serve,
+            args=(inbox, outbox, (self._inbox, self._outbox), processes, self._draw),
+        )
+        try:
+            process.start()
+        except OSError:  # cannot fork (no memory, no process slots): draw in the caller
+            self._inbox.close()
+            self._outbox.close()
+        else:
+            self._process = process
+        inbox.close()
+        outbox.close()
+
+    @contextlib.contextmanager
+    def writing(self, data, out_dir: Path, **kwargs) -> Iterator[None]:
+        """Write the figures of ``data`` into ``out_dir`` (``draw(data, out_dir, **kwargs)``,
+        e.g. :func:`write_figures` of a timeseries with ``table2``) while the block runs; when
+        it ends, they are written (their paths in :attr:`written`), or the first error is
+        raised. If the block raises, the drawing is stopped (nothing is written afterwards)
+        and the error goes on."""
+        if self._process is None:
+            yield
+            self.written = self._draw(data, out_dir, **kwargs)
+            return
+        # Sent by a thread: if the process is still importing matplotlib, the pipe fills and
+        # waits for it, and this process goes on with its own files meanwhile.
+        self._sender = threading.Thread(
+            target=self._send, args=((data, Path(out_dir), kwargs),), daemon=True
+        )
+        try:
+            self._sender.start()
+            yield
+            self._sender.join()
+            self.written = _reply(self._inbox, self._process, Path(out_dir))
+            self._process.join()
+        finally:
+            self.close()
+
+    def _send(self, job) -> None:
+        with contextlib.suppress(OSError):  # the process has ended: _reply says how
+            self._outbox.send(job)
+
+    def close(self) -> None:
+        """End the process (if it still runs) and reap it."""
+        if self._process is not None:
+            _end(self._process)  # first: a send still under way then fails (broken pipe)
+            if self._sender is not None:
+                self._sender.join()
+            self._outbox.close()
+            self._inbox.close()
+            self._process = None
+
+    def __enter__(self) -> FigureWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
