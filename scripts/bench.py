@@ -34,14 +34,9 @@ import scipy  # noqa: E402
 from hydromanip.model.actuators import load_actuators  # noqa: E402
 from hydromanip.model.arm import build_arm  # noqa: E402
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot  # noqa: E402
+from hydromanip.physics.circuit import bernoulli_ratio  # noqa: E402
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities  # noqa: E402
 from hydromanip.physics.feasibility import feasibility  # noqa: E402
-from hydromanip.physics.hydraulics import (  # noqa: E402
-    bernoulli_ratio,
-    hydraulics,
-    power_maps,
-    power_pressure,
-)
 from hydromanip.physics.kinematics import evaluate  # noqa: E402
 from hydromanip.physics.trajectory import Circle, track  # noqa: E402
 from hydromanip.studies import correlation as analysis  # noqa: E402
@@ -115,9 +110,10 @@ def fast_stages(arm, circle, traj, repeats: int, analysis_max: int) -> dict:
     out["dynamics"], (_, F, v) = timed(dyn, repeats)
 
     def hyd():
-        h = hydraulics(arm, F, v)
-        P_p = power_pressure(arm, h)
-        K_L, K = power_maps(kin.D, h, P_p, v)
+        drive = arm.drive
+        h = drive.state(arm, F, v)
+        P_p = drive.power_pressure(h)
+        K_L, K = drive.power_maps(kin.D, h, P_p, v)
         feasibility(arm, q, kin.L, h)
         bernoulli_ratio(h, P_p, v)
         return K_L, K

@@ -23,10 +23,10 @@ from unittest import mock
 
 import numpy as np
 
+from hydromanip.physics.measures import MEASURES
 from hydromanip.studies import correlation as analysis
 
 RATE = 500.0
-MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
 
 
 def direct_pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ import pinocchio as pin
 from hydromanip.errors import ConfigError, FrameNotFoundError, RobotError
 from hydromanip.model.actuators import ActuatorConfig, Circuit, Cylinder, PinPoint, Rotary
 from hydromanip.model.robot import Robot, frame_id
+from hydromanip.physics.circuit import Drive, drive_model
 
 #: Displacement of a default rotary actuator when the URDF gives no effort limit [m^3/rad].
 FALLBACK_DISPLACEMENT = 1.0e-5
@@ -27,7 +28,7 @@ class Arm:
     Attributes:
         robot: The model, with a frame added for every pin given as link plus xyz.
         actuators: One per moving joint, in model order.
-        circuit: Supply and tank pressure, oil density, port size.
+        circuit: The actuators TOML's ``[circuit]`` table (its drive model: :attr:`drive`).
         joint_v: Velocity index of the joint each actuator drives, shape (n,).
         is_cylinder: Mask of the linear actuators, shape (n,).
         base_ids: Pinocchio frame id of each cylinder's base pin (-1 for rotary), shape (n,).
@@ -67,14 +68,9 @@ class Arm:
         return len(self.actuators)
 
     @property
-    def bernoulli(self) -> tuple[np.ndarray, np.ndarray]:
-        """K_b for flow into the cap side and into the rod side [Pa s^2/m^2] (eqs. 8-11).
-
-        K_b = rho (A_pist^2 - A_port^2) / (2 A_port^2), zero for rotary actuators.
-        """
-        rho, port = self.circuit.density, self.circuit.port_area
-        kb = [rho * (a**2 - port**2) / (2 * port**2) for a in (self.cap_area, self.annulus_area)]
-        return tuple(np.where(self.is_cylinder, k, 0.0) for k in kb)
+    def drive(self) -> Drive:
+        """The drive model of :attr:`circuit` (pressures, flows, powers, power maps)."""
+        return drive_model(self.circuit)
 
 
 def _pin_frame(model: pin.Model, pin_point: PinPoint, name: str, where: str) -> int:
@@ -94,10 +90,12 @@ def add_payload(model: pin.Model, frame: str, mass: float) -> None:
 
 
 def _default_rotary(robot: Robot, joint: str, circuit: Circuit) -> Rotary:
-    """A nominal rotary actuator: its URDF effort limit is reached at the supply pressure."""
+    """A nominal rotary actuator: its URDF effort limit is reached at the largest pressure
+    difference the circuit holds (p_s - p_t for the paper's)."""
     model = robot.model
     effort = float(model.effortLimit[model.joints[model.getJointId(joint)].idx_v])
-    dp = circuit.supply_pressure - circuit.tank_pressure
+    lo, hi = drive_model(circuit).pressure_bounds
+    dp = hi - lo
     ok = np.isfinite(effort) and 0 < effort < 1e12
     return Rotary(
         joint=joint, displacement=effort / dp if ok else FALLBACK_DISPLACEMENT, nominal=True

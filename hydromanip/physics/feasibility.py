@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hydromanip.model.arm import Arm
-from hydromanip.physics.hydraulics import Hydraulics
+from hydromanip.physics.circuit import Hydraulics
 from hydromanip.physics.kinematics import evaluate
 
 
@@ -63,14 +63,15 @@ def feasibility(arm: Arm, q: np.ndarray, L: np.ndarray, hyd: Hydraulics) -> tupl
         arm: The arm.
         q: Joint positions, shape (N, nq).
         L: Actuator lengths [m], shape (N, n).
-        hyd: Hydraulic state.
+        hyd: Hydraulic state (its ``pressure_ok`` by the arm's drive).
 
     Returns:
         ``feasible`` (N,) bool, and a report: for joints, strokes and pressures the smallest
         margin to each bound over the run (negative means violated) and the count of violating
-        samples. Units: rad for joints, m for strokes, Pa for pressures.
+        samples. Units: rad for joints, m for strokes, Pa for pressures (to the drive's
+        ``pressure_bounds``).
     """
-    p_s, p_t = arm.circuit.supply_pressure, arm.circuit.tank_pressure
+    p_lo, p_hi = arm.drive.pressure_bounds
     cyl, every = np.flatnonzero(arm.is_cylinder), range(arm.n)
     lo_L, hi_L = arm.closed_length[cyl], (arm.closed_length + arm.stroke)[cyl]
     # Per sample by comparisons (x - lo >= 0 exactly when x >= lo), and each margin from the
@@ -100,6 +101,6 @@ def feasibility(arm: Arm, q: np.ndarray, L: np.ndarray, hyd: Hydraulics) -> tupl
             [q], joints, arm.lower, arm.upper, list(arm.robot.joint_names), joints_ok
         ),
         "strokes": margins([L], cyl, lo_L, hi_L, [names[i] for i in cyl], strokes_ok),
-        "pressures": margins([hyd.pA, hyd.pB], every, p_t, p_s, names, pressures_ok),
+        "pressures": margins([hyd.pA, hyd.pB], every, p_lo, p_hi, names, pressures_ok),
     }
     return feasible, report

@@ -26,6 +26,15 @@ from hydromanip.physics._trig import cos_sin
 
 _KINDS = ("velocity", "force")
 
+#: The four ellipsoids, as column prefixes: the velocity (MVE) and force (MFE) ellipsoids of J,
+#: and the power ellipsoid (MPE) of the joint-space power maps K_L and K (nonlinear), which map
+#: joint rates to actuator powers (the scene's task-space MPE of J K_L^-1 is another thing).
+ELLIPSOIDS = ("mve", "mfe", "mpe", "mpe_nl")
+#: The four measures of each ellipsoid (the fields of :class:`EllipsoidMeasures`).
+MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
+#: Every measure column, ``{ellipsoid}_{measure}``, ellipsoid by ellipsoid.
+MEASURE_NAMES = tuple(f"{p}_{m}" for p in ELLIPSOIDS for m in MEASURES)
+
 
 def unit_ball_volume(n: int) -> float:
     """Return the volume c_n of the unit ball in n dimensions.
@@ -64,12 +73,7 @@ class EllipsoidMeasures:
 
     def as_columns(self, prefix: str) -> dict[str, np.ndarray]:
         """Return the four measures keyed ``{prefix}_{measure}`` (``singular`` left out)."""
-        return {
-            f"{prefix}_yoshikawa": self.yoshikawa,
-            f"{prefix}_condition": self.condition,
-            f"{prefix}_isotropy": self.isotropy,
-            f"{prefix}_eccentricity": self.eccentricity,
-        }
+        return {f"{prefix}_{name}": getattr(self, name) for name in MEASURES}
 
 
 def _as_batch(M: np.ndarray) -> np.ndarray:

@@ -38,14 +38,10 @@ import numpy as np
 from hydromanip.errors import ConfigError, HydromanipError
 from hydromanip.io.output import json_safe
 from hydromanip.model.arm import Arm
+from hydromanip.physics.measures import ELLIPSOIDS, MEASURE_NAMES, MEASURES
 from hydromanip.physics.trajectory import Circle, Task
+from hydromanip.studies.correlation import PAPER_TABLE2
 
-#: Ellipsoid prefixes and measures whose lap means are recorded per candidate.
-PREFIXES = ("mve", "mfe", "mpe", "mpe_nl")
-MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
-MEASURE_NAMES = tuple(f"{p}_{m}" for p in PREFIXES for m in MEASURES)
-#: The paper's Table 2 (sign of power change when the MPE measure increases).
-PAPER_TABLE2 = {"yoshikawa": +1, "condition": -1, "isotropy": +1, "eccentricity": -1}
 #: Violation given to a candidate whose circle cannot be followed at all.
 UNREACHABLE_VIOLATION = 1e6
 AXES = "xyz"
@@ -248,7 +244,7 @@ class Candidate:
 
 def normalised_margins(arm: Arm, report: dict) -> np.ndarray:
     """Every margin of a feasibility report as a fraction of its range (joint range, stroke,
-    p_s - p_t); joints without finite limits are left out."""
+    the drive's pressure range); joints without finite limits are left out."""
     span = arm.upper - arm.lower
     out = []
     jl = report["joint_limits"]
@@ -259,7 +255,8 @@ def normalised_margins(arm: Arm, report: dict) -> np.ndarray:
     strokes = arm.stroke[arm.is_cylinder]
     for side in ("margin_lower", "margin_upper"):
         out.extend((np.array(list(report["strokes"][side].values()), float) / strokes).tolist())
-    dp = arm.circuit.supply_pressure - arm.circuit.tank_pressure
+    p_lo, p_hi = arm.drive.pressure_bounds
+    dp = p_hi - p_lo
     for side in ("margin_lower", "margin_upper"):
         out.extend((np.array(list(report["pressures"][side].values()), float) / dp).tolist())
     return np.array(out)
@@ -275,7 +272,7 @@ def pump_energy_per_lap(result) -> float:
 def lap_means(result) -> dict[str, float]:
     """Mean over the run of each measure (inf if it is infinite at a sample)."""
     out = {}
-    for p in PREFIXES:
+    for p in ELLIPSOIDS:
         m = result.measures[p]
         for name in MEASURES:
             out[f"{p}_{name}"] = float(np.mean(getattr(m, name)))

@@ -8,17 +8,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hydromanip.model.arm import Arm
+from hydromanip.physics.circuit import Hydraulics, bernoulli_ratio
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities
 from hydromanip.physics.feasibility import feasibility
-from hydromanip.physics.hydraulics import (
-    Hydraulics,
-    bernoulli_ratio,
-    hydraulics,
-    power_maps,
-    power_pressure,
-)
 from hydromanip.physics.kinematics import KinematicsBatch, evaluate
 from hydromanip.physics.measures import (
+    ELLIPSOIDS,
     EllipsoidMeasures,
     ellipsoid_measures,
     ellipsoid_measures_fast,
@@ -26,9 +21,6 @@ from hydromanip.physics.measures import (
     velocity_and_force_measures_fast,
 )
 from hydromanip.physics.trajectory import Circle, JointTrajectory, Task, track
-
-#: The four ellipsoids, as column prefixes: (mapping, kind).
-ELLIPSOIDS = ("mve", "mfe", "mpe", "mpe_nl")
 
 
 @dataclass(frozen=True)
@@ -43,10 +35,12 @@ class Result:
         tau: Joint torques [N m], (N, n).
         F: Actuator forces [N], (N, n).
         v: Rod velocities [m/s], (N, n).
-        hyd: Hydraulic state.
-        K_L: Linear power map [W s/rad], (N, n, n).
+        hyd: Hydraulic state (by ``arm.drive``).
+        K_L: Linear power map [W s/rad], (N, n, n): joint rates to actuator powers.
         K: Nonlinear power map [W s/rad], (N, n, n).
-        measures: MVE, MFE, MPE, MPE-nonlinear measures by prefix.
+        measures: By prefix of :data:`hydromanip.physics.measures.ELLIPSOIDS`: MVE and MFE of
+            J, MPE of K_L and nonlinear MPE of K (the joint-space power maps, not the scene's
+            task-space J K_L^-1).
         det_J: Signed det J (square J), else sqrt(det J J^T), (N,).
         det_KL: Signed det K_L, (N,).
         feasible: Per-sample feasibility, (N,).
@@ -74,7 +68,7 @@ class Result:
     @property
     def kb_ratio(self) -> np.ndarray:
         """K_b v^2 / P_p, (N, n): how far the nonlinear power map is from the linear one."""
-        P_p = power_pressure(self.arm, self.hyd, self.power_pressure)
+        P_p = self.arm.drive.power_pressure(self.hyd, self.power_pressure)
         return bernoulli_ratio(self.hyd, P_p, self.v)
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -173,9 +167,10 @@ def analyse_trajectory(
     tau = joint_torques(arm, q, dq, ddq, method=method)
     F = actuator_forces(kin.D, tau)
     v = rod_velocities(kin.D, dq)
-    hyd = hydraulics(arm, F, v)
-    P_p = power_pressure(arm, hyd, power_pressure_variant)
-    K_L, K = power_maps(kin.D, hyd, P_p, v)
+    drive = arm.drive
+    hyd = drive.state(arm, F, v)
+    P_p = drive.power_pressure(hyd, power_pressure_variant)
+    K_L, K = drive.power_maps(kin.D, hyd, P_p, v)
     feasible, report = feasibility(arm, q, kin.L, hyd)
     if method == "loop":
         measures, det_J, det_KL = _reference_measures(kin, K_L, K)

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from hydromanip.io.output import json_safe
+from hydromanip.physics.measures import ELLIPSOIDS, MEASURES
 from hydromanip.studies.correlation import analyse
-from hydromanip.studies.pipeline import ELLIPSOIDS, Result
-
-_MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
+from hydromanip.studies.pipeline import Result
 
 
 def _per_lap(power: np.ndarray, result: Result) -> float:
@@ -45,7 +44,7 @@ def summarise(result: Result, config: dict) -> dict:
     cols = result.columns()
     hyd = result.hyd
     err = np.linalg.norm(result.kin.x - result.traj.x_ref, axis=1)
-    measures = {f"{p}_{m}": cols[f"{p}_{m}"] for p in ELLIPSOIDS for m in _MEASURES} | {
+    measures = {f"{p}_{m}": cols[f"{p}_{m}"] for p in ELLIPSOIDS for m in MEASURES} | {
         "det_J": cols["det_J"],
         "det_KL": cols["det_KL"],
     }

@@ -16,7 +16,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from hydromanip.io.output import atomic_path, make_dir
-from hydromanip.studies.optimize import MEASURES, PREFIXES, OptimizeResult
+from hydromanip.physics.measures import ELLIPSOIDS, MEASURES
+from hydromanip.studies.optimize import OptimizeResult
 
 __all__ = ["OPTIMIZE_FIGURES", "energy_map", "energy_vs_measures", "write_optimize_figures"]
 
@@ -148,9 +149,9 @@ def energy_vs_measures(result: OptimizeResult) -> Figure:
     infeas = [c for c in cands if not c.feasible]
     fig = Figure(figsize=(13.0, 11.0), dpi=_DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(len(PREFIXES), len(MEASURES), squeeze=False)
+    axes = fig.subplots(len(ELLIPSOIDS), len(MEASURES), squeeze=False)
     opt = result.optimum.candidate
-    for r, prefix in enumerate(PREFIXES):
+    for r, prefix in enumerate(ELLIPSOIDS):
         for k, name in enumerate(MEASURES):
             m = f"{prefix}_{name}"
             ax = axes[r][k]
@@ -170,7 +171,7 @@ def energy_vs_measures(result: OptimizeResult) -> Figure:
             ax.grid(True, alpha=0.3)
             if k == 0:
                 ax.set_ylabel("pump energy per lap [J]", fontsize=8)
-            if r == len(PREFIXES) - 1:
+            if r == len(ELLIPSOIDS) - 1:
                 ax.set_xlabel("mean over the lap", fontsize=8)
     fig.suptitle(
         "Pump energy per lap against each measure across placements "
