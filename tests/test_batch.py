@@ -1,7 +1,7 @@
 """The fast batch path equals the straightforward per-sample one (the oracle):
 kinematics (numpy batch vs a Pinocchio call per sample), dynamics (rneaInParallel vs rnea),
-hydraulics (chunked vs whole-array formulas), measures (closed forms vs the SVD) and the whole
-pipeline, on random samples including near-singular ones."""
+measures (closed forms vs the SVD) and the whole pipeline, on random samples including
+near-singular ones."""
 
 from __future__ import annotations
 
@@ -19,7 +19,6 @@ from hydromanip.physics import measures as ms
 from hydromanip.physics._trig import cos_sin
 from hydromanip.physics.batch import Chain
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities
-from hydromanip.physics.hydraulics import hydraulics, power_maps, power_pressure
 from hydromanip.physics.kinematics import evaluate
 from hydromanip.physics.trajectory import Circle, JointTrajectory, track
 from hydromanip.studies.pipeline import analyse_trajectory
@@ -100,8 +99,8 @@ def test_structural_zeros_are_written_exactly(arm):
     dq = np.random.default_rng(13).normal(size=q.shape)
     tau = joint_torques(arm, q, dq, np.zeros_like(q))
     F, v = actuator_forces(kin.D, tau), rod_velocities(kin.D, dq)
-    hyd = hydraulics(arm, F, v)
-    K_L, K = power_maps(kin.D, hyd, power_pressure(arm, hyd), v)
+    hyd = arm.drive.state(arm, F, v)
+    K_L, K = arm.drive.power_maps(kin.D, hyd, arm.drive.power_pressure(hyd), v)
     assert not np.any(K_L[:, off]) and not np.any(K[:, off])
     assert np.isfinite(K_L).all() and np.isfinite(K).all()
 

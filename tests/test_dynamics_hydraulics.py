@@ -17,14 +17,8 @@ from hypothesis.extra.numpy import arrays
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.circuit import ConstantPressure, motion_direction
 from hydromanip.physics.dynamics import actuator_forces, joint_torques
-from hydromanip.physics.hydraulics import (
-    chamber_pressures,
-    hydraulics,
-    motion_direction,
-    power_maps,
-    power_pressure,
-)
 from hydromanip.studies.pipeline import analyse_circle
 
 L1, L2, L3 = 0.133, 0.549, 0.342  # link lengths [m], paper Table 3
@@ -52,6 +46,16 @@ def result(arm):
 
 def _arm_with_circuit(arm, **circuit):
     return dataclasses.replace(arm, circuit=dataclasses.replace(arm.circuit, **circuit))
+
+
+def _hydraulics(arm, F, v):
+    return arm.drive.state(arm, F, v)
+
+
+def _chamber_pressures(F, direction, cap_area, annulus_area, p_s, p_t):
+    """The paper's valve law with supply p_s and tank p_t [Pa]."""
+    drive = ConstantPressure(p_s, p_t, RHO, math.pi * PORT_D**2 / 4)
+    return drive.chamber_pressures(F, direction, cap_area, annulus_area)
 
 
 # --- energy and virtual work -------------------------------------------------------------
@@ -174,7 +178,7 @@ def test_chamber_pressures_give_force_and_matched_orifice_ratio(direction, p_t):
     rng = np.random.default_rng(19)
     F = rng.uniform(-3e4, 3e4, 500)
     d = np.full_like(F, direction)
-    pA, pB = chamber_pressures(F, d, A_A, A_B, P_S, p_t)
+    pA, pB = _chamber_pressures(F, d, A_A, A_B, P_S, p_t)
     force_scale = P_S * A_A  # F itself crosses zero: compare on the scale of the largest force
     np.testing.assert_allclose(pA * A_A - pB * A_B, F, rtol=0, atol=REL * force_scale)
     r2 = (A_A / A_B) ** 2
@@ -196,7 +200,7 @@ def test_chamber_pressures_give_force_and_matched_orifice_ratio(direction, p_t):
 )
 def test_valve_loss_is_nonnegative_where_pressures_are_feasible(arm, F, v, p_t):
     a = _arm_with_circuit(arm, tank_pressure=p_t)
-    hyd = hydraulics(a, F, v)
+    hyd = _hydraulics(a, F, v)
     # independent feasibility: p_t <= pA, pB <= p_s from the pressures of the oracle
     oA, oB = _pressures_oracle(F.ravel(), hyd.direction.ravel(), P_S, p_t)
     margin = np.minimum.reduce([oA - p_t, oB - p_t, P_S - oA, P_S - oB]).reshape(F.shape)
@@ -226,7 +230,7 @@ def test_motion_direction_actuator_that_never_moves_extends():
 def test_hydraulics_direction_at_rest_follows_motion_direction_rule(arm):
     F = np.full((4, 3), 1e3)
     v = np.array([[0.0, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
-    hyd = hydraulics(arm, F, v)
+    hyd = _hydraulics(arm, F, v)
     np.testing.assert_array_equal(hyd.direction[:, 0], [-1, -1, -1, 1])
     np.testing.assert_array_equal(hyd.direction[:, 1:], 1)
     np.testing.assert_array_equal(hyd.Q[v == 0], 0.0)  # no flow at rest, whatever the side
@@ -272,14 +276,14 @@ def test_power_maps_equal_diagonal_closed_forms(result):
     np.testing.assert_allclose(result.K_L * off, 0.0, rtol=0, atol=1e-6)  # D off-diag ~1e-17
     np.testing.assert_allclose(result.K * off, 0.0, rtol=0, atol=1e-6)  # same
     assert result.power_pressure == "supply"
-    np.testing.assert_array_equal(power_pressure(result.arm, hyd, "chamber"), hyd.p_in)
+    np.testing.assert_array_equal(result.arm.drive.power_pressure(hyd, "chamber"), hyd.p_in)
 
 
 def test_nonlinear_power_map_reduces_to_linear_without_bernoulli(result):
     zero = np.zeros(result.arm.n)
     hyd = dataclasses.replace(result.hyd, bernoulli_cap=zero, bernoulli_rod=zero)
-    P_p = power_pressure(result.arm, hyd, "supply")
-    K_L, K = power_maps(result.kin.D, hyd, P_p, result.v)
+    P_p = result.arm.drive.power_pressure(hyd, "supply")
+    K_L, K = result.arm.drive.power_maps(result.kin.D, hyd, P_p, result.v)
     np.testing.assert_array_equal(K, K_L)
     np.testing.assert_array_equal(K_L, result.K_L)
 
@@ -288,7 +292,7 @@ def test_bernoulli_coefficient_with_half_inch_port(arm, result):
     assert arm.circuit.port_diameter == PORT_D
     port = math.pi * PORT_D**2 / 4
     kb = [RHO * (a**2 - port**2) / (2 * port**2) for a in (A_A, A_B)]
-    cap, rod = arm.bernoulli
+    cap, rod = arm.drive.bernoulli(arm)
     np.testing.assert_allclose(cap, kb[0], rtol=REL)  # one formula, round-off only
     np.testing.assert_allclose(rod, kb[1], rtol=REL)  # same
     hyd = result.hyd
@@ -335,7 +339,7 @@ def test_forces_beyond_the_valve_range_are_flagged_infeasible(arm, v, p_t):
     lo, hi = _force_range(v, p_t)
     assert lo < 0 < hi
     F = np.array([[0.99 * lo, 0.99 * hi, 0.0], [1.01 * lo, 1.01 * hi, 0.0]])
-    hyd = hydraulics(_arm_with_circuit(arm, tank_pressure=p_t), F, np.full_like(F, v))
+    hyd = _hydraulics(_arm_with_circuit(arm, tank_pressure=p_t), F, np.full_like(F, v))
     np.testing.assert_array_equal(hyd.pressure_ok, [[True, True, True], [False, False, True]])
     # and the loss is nonnegative inside the range
     assert np.all((hyd.P_pump - hyd.P_mech)[0] >= 0)
@@ -353,11 +357,11 @@ def test_feasibility_report_equals_its_definition_by_differences(arm):
     q = rng.uniform(lo - 0.05, hi + 0.05, (n, 3))
     L = arm.closed_length + rng.uniform(-0.01, 1.01, (n, 3)) * arm.stroke
     F = rng.uniform(-9e3, 9e3, (n, 3))
-    hyd = hydraulics(arm, F, rng.normal(0, 0.1, (n, 3)))
+    hyd = _hydraulics(arm, F, rng.normal(0, 0.1, (n, 3)))
     feasible, report = feasibility(arm, q, L, hyd)
     joint_lo, joint_hi = q - lo, hi - q
     stroke_lo, stroke_hi = L - arm.closed_length, arm.closed_length + arm.stroke - L
-    p_t, p_s = arm.circuit.tank_pressure, arm.circuit.supply_pressure
+    p_t, p_s = arm.drive.pressure_bounds
     p_lo, p_hi = np.minimum(hyd.pA, hyd.pB) - p_t, p_s - np.maximum(hyd.pA, hyd.pB)
     ok = {
         "joint_limits": (joint_lo >= 0).all(1) & (joint_hi >= 0).all(1),

@@ -24,7 +24,7 @@ from hypothesis.extra.numpy import arrays
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.physics.hydraulics import chamber_pressures, hydraulics, motion_direction
+from hydromanip.physics.circuit import ConstantPressure, motion_direction
 from hydromanip.physics.measures import (
     ellipsoid_measures,
     ellipsoid_measures_fast,
@@ -202,28 +202,53 @@ def circuits(draw):
     return cap, annulus, p_s, p_t
 
 
+#: Unit round-off of a double: each +, -, *, / of numpy returns the exact result times
+#: (1 + e) with |e| <= U (IEEE 754, correctly rounded, on every CPU; no fused operations).
+U = np.finfo(float).eps / 2
+
+
 @settings(max_examples=300, deadline=None)
 @given(circuits(), st.lists(st.floats(-1e7, 1e7, **finite), min_size=1, max_size=8), st.data())
 def test_chamber_pressures_deliver_the_force(circuit, forces, data):
+    """F = pA A_A - pB A_B and the matched orifices (p_s - p_in) = c (p_out - p_t),
+    c = (A_in / A_out)^2, to within the rounding of the valve law's formulas.
+
+    Force. The model computes p_out = (A_in (p_s + c p_t) - s F) / (c A_in + A_out) and
+    p_in = p_s - c (p_out - p_t). In exact arithmetic from the computed p_out (and for any c),
+    s (p_in A_in - p_out A_out) = F. The rounding of the numerator (4 operations) moves the
+    force by <= U (3 A_in (p_s + c p_t) + |N|), N the numerator; the denominator (2, of
+    positive terms) and the division by <= 3 U |N|; p_in (3 operations) by
+    <= U A_in (2 c |p_out - p_t| + |p_in|); the check's own pA A_A - pB A_B by
+    <= 2 U (|pA| A_A + |pB| A_B). With |N| <= A_in (p_s + c p_t) + |F| that is <= 7 U S,
+    S = A_in (p_s + c p_t) + |F| + A_in c |p_out - p_t| + |pA| A_A + |pB| A_B: 8 U S leaves
+    room for the second-order terms.
+
+    Orifices. p_s - p_in, formed here, differs from the model's c (p_out - p_t) by the last
+    subtraction of p_in and this one, <= U (|p_in| + |p_s - p_in|); the right-hand side formed
+    here is the model's bit for bit when extending, and when retracting (as (pA - p_t) / r^2,
+    r = A_A / A_B) differs by <= 8 U |p_s - p_in| (1 / r^2 against (A_B / A_A)^2: 7 U, the
+    division: U). Hence 12 U (|p_in| + |p_s - p_in|).
+    """
     A_A, A_B, p_s, p_t = circuit
     F = np.array(forces)
     direction = np.array(data.draw(st.lists(st.sampled_from((1.0, -1.0)), min_size=len(F),
                                             max_size=len(F))))  # fmt: skip
+    drive = ConstantPressure(p_s, p_t, density=850.0, port_area=1e-4)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        pA, pB = chamber_pressures(F, direction, A_A, A_B, p_s, p_t)
+        pA, pB = drive.chamber_pressures(F, direction, A_A, A_B)
     assert np.isfinite(pA).all() and np.isfinite(pB).all()
-    scale = np.abs(F) + (p_s + np.abs(pA) + np.abs(pB)) * A_A
-    np.testing.assert_allclose(pA * A_A - pB * A_B, F, rtol=0, atol=1e-12 * scale.max())
-    r2 = (A_A / A_B) ** 2
     ext = direction > 0
-    pscale = p_s + np.abs(pA) + np.abs(pB) * r2
-    np.testing.assert_allclose(  # matched orifices: the same flow through both
-        np.where(ext, p_s - pA, p_s - pB),
-        np.where(ext, r2 * (pB - p_t), (pA - p_t) / r2),
-        rtol=0,
-        atol=1e-12 * pscale.max(),
-    )
+    A_in, A_out = np.where(ext, A_A, A_B), np.where(ext, A_B, A_A)
+    p_in, p_out = np.where(ext, pA, pB), np.where(ext, pB, pA)
+    c = (A_in / A_out) ** 2
+    S = A_in * (p_s + c * p_t) + np.abs(F) + A_in * c * np.abs(p_out - p_t)
+    S += np.abs(pA) * A_A + np.abs(pB) * A_B
+    assert np.all(np.abs(pA * A_A - pB * A_B - F) <= 8 * U * S)
+    r2 = (A_A / A_B) ** 2
+    lhs = p_s - p_in
+    rhs = np.where(ext, r2 * (pB - p_t), (pA - p_t) / r2)
+    assert np.all(np.abs(lhs - rhs) <= 12 * U * (np.abs(p_in) + np.abs(lhs)))
 
 
 @pytest.fixture(scope="module")
@@ -243,7 +268,7 @@ def test_hydraulics_powers_hold_or_are_flagged(arm, data):
     v = data.draw(arrays(float, (N, arm.n), elements=speed))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        hyd = hydraulics(arm, F, v)
+        hyd = arm.drive.state(arm, F, v)
     for name in ("pA", "pB", "Q", "P_mech", "P_hyd", "P_pump", "K_b"):
         assert np.isfinite(getattr(hyd, name)).all(), name
     p_s, p_t = arm.circuit.supply_pressure, arm.circuit.tank_pressure
@@ -269,7 +294,7 @@ def test_hydraulics_direction_rule_at_rest(arm):
     """v = 0 keeps the last direction; before any motion, the first one; never moving: extend."""
     v = np.array([[0.0, 0.0, 0.0], [0.0, -0.1, 0.0], [0.2, 0.0, 0.0], [0.0, 0.0, 0.0]])
     F = np.full_like(v, 100.0)
-    hyd = hydraulics(arm, F, v)
+    hyd = arm.drive.state(arm, F, v)
     np.testing.assert_array_equal(hyd.direction[:, 0], [1, 1, 1, 1])
     np.testing.assert_array_equal(hyd.direction[:, 1], [-1, -1, -1, -1])
     np.testing.assert_array_equal(hyd.direction[:, 2], [1, 1, 1, 1])

@@ -1,5 +1,5 @@
 """``hydromanip map``: the fields equal the straightforward per-configuration computation
-(Pinocchio loop, SVD, matrix inverse, the hydraulics module), the xz slice's configurations
+(Pinocchio loop, SVD, matrix inverse, the arm's drive model), the xz slice's configurations
 put the end effector on the grid, and the command writes its files."""
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from hydromanip.cli import main
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.physics.hydraulics import hydraulics
 from hydromanip.physics.kinematics import evaluate
 from hydromanip.studies import workspace_map as wm
 
@@ -37,10 +36,10 @@ def _grid_q(arm, wmap):
 
 
 def _pump(arm, J, D, e):
-    """Pump power p_s sum Q for the end-effector velocity e, by the hydraulics module."""
+    """Pump power p_s sum Q for the end-effector velocity e, by the arm's drive model."""
     dq = np.linalg.solve(J, e[..., None])[..., 0]
     v = np.einsum("kij,kj->ki", D, dq)
-    return hydraulics(arm, np.zeros_like(v), v).P_pump.sum(axis=1)
+    return arm.drive.state(arm, np.zeros_like(v), v).P_pump.sum(axis=1)
 
 
 def test_joint_map_equals_straightforward_measures(arm, jmap):
@@ -65,7 +64,7 @@ def test_joint_map_equals_straightforward_measures(arm, jmap):
     assert jmap.flags["near_singular"].any() and not jmap.flags["near_singular"].all()
 
 
-def test_pump_power_per_unit_speed_equals_hydraulics(arm, jmap):
+def test_pump_power_per_unit_speed_equals_the_drive_model(arm, jmap):
     """Worst direction: no sampled direction needs more, and the optimal inlet choice's
     direction needs exactly that; mean: a 4000-point Fibonacci sphere average."""
     q = _grid_q(arm, jmap)[::7]
