@@ -104,7 +104,7 @@ def keyed_transform(tracks, f) -> np.ndarray:
 def oracle(result, k: int) -> dict[str, np.ndarray]:
     """The three mapping matrices at sample k, computed here independently."""
     J = result.kin.J[k]
-    return {"MVE": J, "MFE": np.linalg.inv(J).T, "MPE": J @ np.linalg.inv(result.K_L[k])}
+    return {"MVE": J, "MFE": np.linalg.inv(J).T, "MPE_task": J @ np.linalg.inv(result.K_L[k])}
 
 
 def assert_ellipsoid(T: np.ndarray, M: np.ndarray, scale: float, center: np.ndarray) -> None:
@@ -236,12 +236,12 @@ def test_scales_are_readable_and_stated_in_the_legend(data, scene):
     for name in ELLIPSOID_NAMES:
         assert f"{name} (" in text and f"drawn as {scene.scales[name]:.3g} m" in text
     legend3d = [c["object"]["textures"][0]["text"] for c in scene.legend_commands if "object" in c]
-    assert any(f"{scene.scales['MPE']:.3g} m" in t for t in legend3d)
+    assert any(f"{scene.scales['MPE_task']:.3g} m" in t for t in legend3d)
 
 
 def test_scale_override(result, data):
-    sc = build_scene(data, scales={"MVE": 0.3, "MFE": 0.01, "MPE": 100.0})
-    assert sc.scales == {"MVE": 0.3, "MFE": 0.01, "MPE": 100.0}
+    sc = build_scene(data, scales={"MVE": 0.3, "MFE": 0.01, "MPE_task": 100.0})
+    assert sc.scales == {"MVE": 0.3, "MFE": 0.01, "MPE_task": 100.0}
     tracks = animation_of(sc.commands)[f"{ROOT}/ellipsoids/MFE/at_end_effector"]
     k = int(sc.frame_index[5])
     assert_ellipsoid(keyed_transform(tracks, 5), oracle(result, k)["MFE"], 0.01, result.kin.x[k])
@@ -597,7 +597,7 @@ def test_no_viewer_never_loads_meshcat_and_still_writes_the_page(run_dir):
     assert "LOADED []" in stdout
     assert (out / HTML_FILE).is_file() and (out / SCENE_FILE).is_file()
     cmds = embedded_commands((out / HTML_FILE).read_text())
-    assert f"{ROOT}/ellipsoids/MPE/trail/003" in by_path(cmds, "set_object")
+    assert f"{ROOT}/ellipsoids/MPE_task/trail/003" in by_path(cmds, "set_object")
     assert "viewer" not in stdout.lower().replace("--no-viewer", "")
 
 
@@ -786,7 +786,7 @@ def test_view_wait_serves_until_sigterm(run_dir):
         text = "".join(lines)
         assert f"Meshcat live view: http://127.0.0.1:{port}/static/" in text
         assert f"standalone page (no server needed): {out / HTML_FILE}" in text
-        assert "MPE (purple)" in text and "drawn as" in text
+        assert "MPE_task (purple)" in text and "drawn as" in text
         assert (
             "MeshCat"
             in urllib.request.urlopen(f"http://127.0.0.1:{port}/static/", timeout=5).read().decode()

@@ -185,7 +185,7 @@ def _add_viewer_options(p: argparse.ArgumentParser) -> None:
         "--ellipsoid-scale",
         type=float,
         nargs=3,
-        metavar=("MVE", "MFE", "MPE"),
+        metavar=("MVE", "MFE", "MPE_task"),
         help="drawn length [m] per unit semi-axis of each ellipsoid: per m/s, per N, per m/s/W "
         "(default: automatic, stated in the legend)",
     )
@@ -200,11 +200,11 @@ def _add_viewer_options(p: argparse.ArgumentParser) -> None:
 def _scene(args: argparse.Namespace, out: Path, result=None):
     """The 3D scene of ``result`` (then also saved as scene.npz and ellipsoids.html in
     ``out``), or of the run saved in ``out``; the viewer is not imported here."""
-    from hydromanip.viz.scene import HTML_FILE, SceneData, build_scene, write_html
+    from hydromanip.viz.scene import ELLIPSOID_NAMES, HTML_FILE, SceneData, build_scene, write_html
 
     data = SceneData.from_result(result) if result is not None else SceneData.load(out)
-    names = ("MVE", "MFE", "MPE")
-    scales = dict(zip(names, args.ellipsoid_scale, strict=True)) if args.ellipsoid_scale else None
+    scale = args.ellipsoid_scale
+    scales = dict(zip(ELLIPSOID_NAMES, scale, strict=True)) if scale else None
     scene = build_scene(data, trail=args.trail, scales=scales)
     if result is not None:
         data.save(out)

@@ -1,7 +1,8 @@
 """Manipulability measures of a mapping matrix (DESIGN.md, "Measures").
 
 For a batch of mapping matrices M (the Jacobian J for the velocity and force
-ellipsoids, J K^-1 for the power ellipsoid drawn in task space) the semi-axes
+ellipsoids, the power map K_L or K for the power ellipsoid of the ``mpe_*`` columns, J K_L^-1
+for the scene's MPE_task drawn in task space) the semi-axes
 are the singular values sigma_1 >= ... >= sigma_k of M ("velocity" kind) or
 their reciprocals 1/sigma_i ("force" kind). The Yoshikawa measure is the
 ellipsoid volume; condition number, isotropy and eccentricity only depend on

@@ -18,10 +18,11 @@ r its semi-axes and s the drawing scale of that ellipsoid [m drawn per unit]:
 
 - MVE, velocity ellipsoid: mapping J, semi-axes sigma_i [m/s at |dq| = 1 rad/s];
 - MFE, force ellipsoid: mapping J^-T, semi-axes 1/sigma_i [N at |tau| = 1 N m];
-- MPE, power ellipsoid in task space: mapping J K_L^-1, the end-effector velocities reachable with
-  unit actuator power [m/s at |P| = 1 W]. K_L is the linear power map (DESIGN.md "Hydraulics"),
-  the one behind the ``mpe_*`` columns; the nonlinear K depends on the joint speed itself, so its
-  "unit power" set is not an ellipsoid of a fixed linear map.
+- MPE_task, the power ellipsoid in task space: mapping J K_L^-1, the end-effector velocities
+  reachable with unit actuator power [m/s at |P| = 1 W]. It has its own name because it is not
+  the ellipsoid behind the ``mpe_*`` columns: those are the measures of K_L itself (joint rates
+  to actuator powers, docs/physics.md "Power maps"), in joint space. The nonlinear K depends on
+  the joint speed itself, so its "unit power" set is not an ellipsoid of a fixed linear map.
 """
 
 from __future__ import annotations
@@ -58,14 +59,15 @@ TARGET_FRACTION = 0.2
 CAP = 4.0
 MIN_RADIUS = 1e-4
 #: Colours must stay apart in hue from each other, the arm (orange) and the background (grey).
-COLORS = {"MVE": 0x1B9E3B, "MFE": 0xD7301F, "MPE": 0x7B3FC4}
-COLOR_NAMES = {"MVE": "green", "MFE": "red", "MPE": "purple"}
-ELLIPSOID_NAMES = ("MVE", "MFE", "MPE")
+COLORS = {"MVE": 0x1B9E3B, "MFE": 0xD7301F, "MPE_task": 0x7B3FC4}
+COLOR_NAMES = {"MVE": "green", "MFE": "red", "MPE_task": "purple"}
+#: The ellipsoids drawn (their Meshcat nodes): MPE_task is J K_L^-1, not the K_L of ``mpe_*``.
+ELLIPSOID_NAMES = ("MVE", "MFE", "MPE_task")
 #: What each ellipsoid is, its unit and the unit input it answers.
 ELLIPSOID_INFO = {
     "MVE": ("velocity ellipsoid, J", "m/s", "|dq| = 1 rad/s"),
     "MFE": ("force ellipsoid, J^-T", "N", "|tau| = 1 N m"),
-    "MPE": ("power ellipsoid, J K_L^-1", "m/s", "|P| = 1 W"),
+    "MPE_task": ("MPE in task space, J K_L^-1", "m/s", "|P| = 1 W"),
 }
 ELLIPSOID_OPACITY = 0.6
 TRAIL_OPACITY = 0.18
@@ -240,7 +242,8 @@ class SceneData:
 
 
 def power_map_task(J: np.ndarray, K_L: np.ndarray) -> np.ndarray:
-    """J K_L^-1 for each sample, (N, 3, n): end-effector velocity per unit actuator power."""
+    """J K_L^-1 for each sample, (N, 3, n): end-effector velocity per unit actuator power (the
+    mapping of the MPE_task ellipsoid)."""
     J = np.asarray(J, float)
     K_L = np.asarray(K_L, float)
     try:
@@ -271,7 +274,7 @@ def ellipsoid_frames(
     data: SceneData, index: np.ndarray
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Principal axes (proper rotations, (k, 3, 3)) and semi-axes ((k, 3), unscaled) of the
-    MVE, MFE and MPE at the samples ``index``; semi-axes in the order of sigma_1 >= ... of the
+    MVE, MFE and MPE_task at the samples ``index``; semi-axes in the order of sigma_1 >= ... of the
     mapping (so the MFE's ascend). Empty if the task has no position row."""
     index = np.asarray(index, dtype=int)
     if not data.axes:
@@ -280,7 +283,7 @@ def ellipsoid_frames(
     out = {
         "MVE": ellipsoid_axes(J, "velocity"),
         "MFE": ellipsoid_axes(J, "force"),
-        "MPE": ellipsoid_axes(power_map_task(J, data.K_L[index]), "velocity"),
+        "MPE_task": ellipsoid_axes(power_map_task(J, data.K_L[index]), "velocity"),
     }
     return {k: _proper_axes(U, r, data.axes) for k, (U, r) in out.items()}
 
@@ -799,7 +802,7 @@ def trail_indices(data: SceneData, count: int) -> np.ndarray:
 
 def _short_legend(scales: dict[str, float]) -> tuple[str, ...]:
     """The legend in lines short enough for a text texture in the 3D scene."""
-    per = {"MVE": "m/s", "MFE": "N", "MPE": "m/s per W"}
+    per = {"MVE": "m/s", "MFE": "N", "MPE_task": "m/s per W"}
     lines = ["semi-axes drawn:"]
     for name in (n for n in ELLIPSOID_NAMES if n in scales):
         lines.append(f"{name} {COLOR_NAMES[name]}: {scales[name]:.3g} m per {per[name]}")
