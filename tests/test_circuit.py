@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hydromanip.errors import ConfigError
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
@@ -140,3 +141,10 @@ def test_unloaded_power_per_speed_mean_equals_the_average_over_the_sphere(arm):
     r = np.sqrt(1 - Z * Z)
     e = np.stack([r * np.cos(PHI), r * np.sin(PHI), Z], axis=1)
     np.testing.assert_allclose(_pump(arm, G, e).mean(axis=1), mean, rtol=1e-5)
+
+
+def test_unknown_power_pressure_names_the_value_and_the_choices(arm):
+    zero = np.zeros((2, arm.n))
+    hyd = arm.drive.state(arm, zero, zero)
+    with pytest.raises(ConfigError, match=r"power pressure 'pump' is not one of: supply, chamber"):
+        arm.drive.power_pressure(hyd, "pump")
