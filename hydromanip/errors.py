@@ -66,6 +66,12 @@ class XacroError(RobotError):
         super().__init__(one_line(message))
 
 
+class XacroSandboxError(XacroError):
+    """A xacro file asked for something a robot file may not do: run code, import a module,
+    read a file outside its directory or the package directories it names, read the environment
+    (see ``docs/errors.md``, "What a xacro file may and may not do"). ``detail`` says what."""
+
+
 class XacroTimeoutError(XacroError):
     """xacro did not finish within the time limit (an expression or recursion that runs away).
 

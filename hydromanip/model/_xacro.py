@@ -1,37 +1,54 @@
-"""xacro expansion in a child process, with a time limit and a memory limit.
+"""xacro expansion in a sandboxed child process, with time, CPU and memory limits.
 
-xacro evaluates ``${...}`` as Python: ``${9**9**9}`` never finishes (and cannot be interrupted
-from inside the process), a file that includes itself raises RecursionError, and a huge string
-can take all the memory. So the expansion runs in ``sys.executable`` as a child process that is
-killed when the limit passes; nothing is cached on disk.
+A robot file is untrusted input. xacro evaluates ``${...}`` as Python: ``${9**9**9}`` never
+finishes (and cannot be interrupted from inside the process), a file that includes itself raises
+RecursionError, a huge string can take all the memory, and xacro's own guard against code in an
+expression is easily passed. So the expansion runs in ``sys.executable -I`` (isolated: no
+``PYTHON*`` variables, no user site, not the current directory on ``sys.path``) as a child process
+that sandboxes itself before it reads the file (:mod:`hydromanip.model._xacro_child`: a
+restricted evaluator instead of ``eval``, files only under the robot file's directory, no
+environment, an audit hook, resource limits, death with its parent) and that is killed when the
+time limit passes; nothing is cached on disk. ``docs/errors.md`` ("What a xacro file may and may
+not do") lists what a robot file can do.
 
 Limits (environment variables, read at each call):
 
-- ``HYDROMANIP_XACRO_TIMEOUT``: seconds (default 20);
-- ``HYDROMANIP_XACRO_MEMORY_MB``: address-space limit of the child in MiB (default 2048).
+- ``HYDROMANIP_XACRO_TIMEOUT``: wall-clock seconds (default 20, at most 86400); the child's own
+  CPU limit (RLIMIT_CPU) is one second more, so that it ends even if the parent cannot kill it;
+- ``HYDROMANIP_XACRO_MEMORY_MB``: address-space limit of the child in MiB (default 2048, at most
+  2**20).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-from hydromanip.errors import XacroError, XacroTimeoutError, one_line
+from hydromanip.errors import XacroError, XacroSandboxError, XacroTimeoutError, one_line
 
 #: Default time limit [s].
 DEFAULT_TIMEOUT = 20.0
 #: Default memory limit of the child [MiB].
 DEFAULT_MEMORY_MB = 2048
 
-#: The child's code: a standalone script (stdlib and xacro only, so that it starts fast).
-_CHILD_SCRIPT = str(Path(__file__).resolve().with_name("_xacro_child.py"))
-_CHILD = "import runpy; runpy.run_path({script!r}, run_name='__main__')"
+#: Largest time limit [s] (one day) and memory limit [MiB] (1 TiB) accepted.
+MAX_TIMEOUT = 86400.0
+MAX_MEMORY_MB = float(2**20)
+
+#: The directory holding the ``hydromanip`` package this process runs: the child imports the
+#: same code (``-I`` leaves the current directory and ``PYTHONPATH`` off its ``sys.path``).
+_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
+_CHILD = (
+    "import sys; sys.path.insert(0, {root!r}); "
+    "from hydromanip.model._xacro_child import main; main()"
+)
 
 
-def _env_float(name: str, default: float) -> float:
+def _env_float(name: str, default: float, largest: float, unit: str) -> float:
     raw = os.environ.get(name, "")
     if not raw.strip():
         return default
@@ -39,14 +56,14 @@ def _env_float(name: str, default: float) -> float:
         value = float(raw)
     except ValueError:
         value = float("nan")
-    if not (value > 0 and value < float("inf")):
-        raise XacroError(f"{name}={raw!r} is not a positive number of seconds or MiB; fix it")
+    if not (0 < value <= largest):
+        raise XacroError(f"{name}={raw!r} is not a number of {unit} in (0, {largest:g}]; fix it")
     return value
 
 
 def timeout_seconds() -> float:
     """The time limit [s] from ``HYDROMANIP_XACRO_TIMEOUT`` (default 20)."""
-    return _env_float("HYDROMANIP_XACRO_TIMEOUT", DEFAULT_TIMEOUT)
+    return _env_float("HYDROMANIP_XACRO_TIMEOUT", DEFAULT_TIMEOUT, MAX_TIMEOUT, "seconds")
 
 
 def expand(path: str | Path, args: dict[str, str] | None = None, timeout: float | None = None):
@@ -59,15 +76,25 @@ def expand(path: str | Path, args: dict[str, str] | None = None, timeout: float 
 
     Raises:
         XacroTimeoutError: If xacro does not finish in time (the child is killed).
+        XacroSandboxError: If the file asks for something a robot file may not do (run code,
+            read a file outside its directory, read the environment).
         XacroError: For any failure of xacro, with its message on one line.
     """
     path = Path(path)
     limit = timeout_seconds() if timeout is None else float(timeout)
-    memory = _env_float("HYDROMANIP_XACRO_MEMORY_MB", DEFAULT_MEMORY_MB)
+    if not 0 < limit <= MAX_TIMEOUT:
+        raise XacroError(f"xacro time limit {limit:g} s is not in (0, {MAX_TIMEOUT:g}] s")
+    memory = _env_float("HYDROMANIP_XACRO_MEMORY_MB", DEFAULT_MEMORY_MB, MAX_MEMORY_MB, "MiB")
     request = json.dumps(
-        {"path": str(path), "args": {str(k): str(v) for k, v in (args or {}).items()}, "mb": memory}
+        {
+            "path": str(path),
+            "args": {str(k): str(v) for k, v in (args or {}).items()},
+            "mb": memory,
+            "cpu": math.ceil(limit) + 1,
+            "ppid": os.getpid(),
+        }
     )
-    cmd = [sys.executable, "-c", _CHILD.format(script=_CHILD_SCRIPT)]
+    cmd = [sys.executable, "-I", "-c", _CHILD.format(root=_PACKAGE_ROOT)]
     try:
         proc = subprocess.run(
             cmd,
@@ -103,6 +130,14 @@ def expand(path: str | Path, args: dict[str, str] | None = None, timeout: float 
     detail = reply.get("message", "")
     kind = reply.get("kind", "")
     where = reply.get("where", "")
+    if kind == "Forbidden":
+        raise XacroSandboxError(
+            f"xacro refused {path}: {detail}{' (' + where + ')' if where else ''}; a robot file "
+            "may not run code, read files outside its directory or read the environment "
+            "(docs/errors.md)",
+            path=str(path),
+            detail=detail,
+        )
     if kind == "RecursionError":
         what = "it recurses without end (a file that includes itself, or a macro calling itself)"
     elif kind == "MemoryError":

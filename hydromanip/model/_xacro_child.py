@@ -1,13 +1,35 @@
-"""The child process of :mod:`hydromanip.model._xacro`: expand one xacro file.
+"""The child process of :mod:`hydromanip.model._xacro`: expand one xacro file, sandboxed.
 
-Reads ``{"path", "args", "mb"}`` as JSON on stdin and writes ``{"urdf": text}`` or
-``{"kind", "message", "where"}`` as JSON on stdout. It imports only the standard library and
-xacro (not hydromanip, whose imports are slow), and limits its own address space to ``mb`` MiB.
+Reads ``{"path", "args", "mb", "cpu", "ppid"}`` as JSON on stdin and writes ``{"urdf": text}`` or
+``{"kind", "message", "where"}`` as JSON on stdout. Before xacro reads the file, the process
+
+1. asks the kernel to kill it when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``;
+   elsewhere than Linux it checks the parent's pid between files instead);
+2. limits itself: address space ``mb`` MiB (RLIMIT_AS), CPU time ``cpu`` s (RLIMIT_CPU, so that it
+   ends even if nobody kills it), no file writes (RLIMIT_FSIZE 0), 64 open files (RLIMIT_NOFILE),
+   no new processes (RLIMIT_NPROC 0);
+3. replaces xacro's evaluation of ``${...}`` and ``$(eval ...)`` by the restricted evaluator of
+   :mod:`hydromanip.model._xacro_eval`, and xacro's ``python``/``math``/``xacro`` namespaces by
+   whitelists;
+4. confines every file xacro reads (includes, ``load_yaml``) to the robot file's directory and the
+   package directories ``$(find PKG)`` resolved, as regular files of at most 64 MiB; refuses
+   ``$(env ...)``, ``$(optenv ...)`` and ``$(cwd)`` (a robot file's meaning must not depend on who
+   runs it or where: a value comes in as an argument ``NAME:=VALUE`` and ``$(arg NAME)``);
+5. installs an audit hook (:func:`sys.addaudithook`, which cannot be removed) that refuses, should
+   anything get past 3, running commands, creating processes, sockets, ctypes, executing code,
+   writing, renaming or deleting files, and reading files outside the allowed directories.
+
+The evaluator is the guard; 2 and 5 bound what a mistake in it could do.
 """
 
 import contextlib
 import json
+import os
+import signal
 import sys
+
+#: RLIMIT_NOFILE of the child: xacro holds one file open per include level at most.
+_MAX_OPEN_FILES = 64
 
 
 def _one_line(text: object) -> str:
@@ -26,42 +48,90 @@ def _where(xacro) -> str:
     return ", ".join(parts)
 
 
+def _die_with_parent(ppid: int) -> None:
+    """SIGKILL this process when the parent (thread) that started it ends (Linux)."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != ppid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _limit(request: dict) -> None:
+    """The resource limits of the module docstring (best effort where a limit is unsupported)."""
+    import resource
+
+    memory = int(request["mb"] * 1024 * 1024)
+    cpu = int(request["cpu"])
+    limits = {
+        "RLIMIT_AS": (memory, memory),
+        "RLIMIT_CPU": (cpu, cpu + 1),
+        "RLIMIT_FSIZE": (0, 0),
+        "RLIMIT_NOFILE": (_MAX_OPEN_FILES, _MAX_OPEN_FILES),
+        "RLIMIT_NPROC": (0, 0),
+    }
+    for name, value in limits.items():
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            resource.setrlimit(getattr(resource, name), value)
+    with contextlib.suppress(AttributeError, ValueError):
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write fails (EFBIG) instead of a core
+
+
 def main() -> None:
     """The child's side: read the request on stdin, write a JSON reply on stdout."""
     request = json.loads(sys.stdin.read())
     out = sys.stdout
     sys.stdout = sys.stderr  # whatever xacro prints must not corrupt the reply
-    try:
-        import resource
-
-        limit = int(request["mb"] * 1024 * 1024)
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    except (ImportError, ValueError, OSError):
-        pass
+    _die_with_parent(request["ppid"])
+    _limit(request)
     try:
         import xacro
+
+        from hydromanip.model._xacro_sandbox import install
     except ImportError as exc:
         out.write(json.dumps({"kind": "ImportError", "message": f"xacro is not installed: {exc}"}))
         return
     try:
+        install(xacro, request["path"])
         doc = xacro.process_file(request["path"], mappings=request["args"])
         reply = {"urdf": doc.toprettyxml(indent="  ")}
     except BaseException as exc:  # xacro raises bare exceptions of many kinds, even SystemExit
-        reply = {"kind": _kind(exc), "message": _one_line(exc) or type(exc).__name__}
+        reply = {"kind": _kind(exc), "message": _message(exc)}
         reply["where"] = _where(xacro)
     out.write(json.dumps(reply))
     out.flush()
 
 
-def _kind(exc: BaseException) -> str:
-    """The name of the exception, or of the RecursionError/MemoryError that xacro wrapped."""
-    seen, link = set(), exc
-    while link is not None and id(link) not in seen:
-        if isinstance(link, RecursionError | MemoryError):
-            return type(link).__name__
+def _chain(exc: BaseException):
+    """``exc`` and the exceptions it wraps (``__cause__``, ``__context__``, xacro's ``.exc``)."""
+    seen, todo = set(), [exc]
+    while todo:
+        link = todo.pop(0)
+        if link is None or id(link) in seen or not isinstance(link, BaseException):
+            continue
         seen.add(id(link))
-        link = link.__cause__ or link.__context__
+        yield link
+        todo += [getattr(link, "exc", None), link.__cause__, link.__context__]
+
+
+def _kind(exc: BaseException) -> str:
+    """"Forbidden" if the sandbox refused something, else the name of the exception, or of the
+    RecursionError/MemoryError that xacro wrapped."""
+    for link in _chain(exc):
+        if type(link).__name__ in ("Forbidden", "RecursionError", "MemoryError"):
+            return type(link).__name__
     return type(exc).__name__
+
+
+def _message(exc: BaseException) -> str:
+    """The sandbox's own message if it refused something, else xacro's, on one line."""
+    for link in _chain(exc):
+        if type(link).__name__ == "Forbidden":
+            return _one_line(link)
+    return _one_line(exc) or type(exc).__name__
 
 
 if __name__ == "__main__":
