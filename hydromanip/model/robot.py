@@ -21,7 +21,7 @@ from pathlib import Path
 import pinocchio as pin
 
 from hydromanip.errors import FrameNotFoundError, RobotError, URDFError, URDFWarning, one_line
-from hydromanip.model.validate import validate_urdf
+from hydromanip.model.validate import PINOCCHIO_MAX_DEPTH, validate_urdf
 
 #: The paper's arm, shipped as package data (found from any working directory).
 DEFAULT_ROBOT = Path(__file__).resolve().parents[1] / "data" / "hydraulic_arm_3dof.urdf.xacro"
@@ -193,7 +193,7 @@ def robot_from_urdf(
         RobotError: If Pinocchio cannot build the model, or it has no moving joint.
         FrameNotFoundError: If ``ee`` is not a frame of the model (lists the ones that are).
     """
-    validate_urdf(urdf, source, strict=strict)
+    validate_urdf(urdf, source, strict=strict, max_depth=PINOCCHIO_MAX_DEPTH)
     with _c_stderr() as printed:
         try:
             model = pin.buildModelFromXML(urdf)

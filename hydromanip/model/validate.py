@@ -41,6 +41,10 @@ JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "plan
 LIMITED = ("revolute", "prismatic")
 #: Joint types whose ``<axis>`` matters.
 AXIAL = ("revolute", "continuous", "prismatic", "planar")
+#: Most joints between the root and a link that a model given to Pinocchio may have: its URDF
+#: parser recurses once per level and crashed (segmentation fault, 8 MiB stack) between 3,500 and
+#: 4,000 levels; real arms have tens. 1,000 leaves a margin of more than three.
+PINOCCHIO_MAX_DEPTH = 1000
 #: Relative slack of the inertia checks, for the round-off of printed decimals only.
 INERTIA_RTOL = 1e-9
 
@@ -260,21 +264,7 @@ def _tree(
             )
         parent_of[child] = (parent, name)
     roots = [name for name in links if name not in parent_of]
-    # A cycle: walking up from a link comes back to it (every link of a cycle has a parent).
-    for start in links:
-        seen = [start]
-        link = start
-        while link in parent_of:
-            link = parent_of[link][0]
-            if link in seen:
-                cycle = [*seen[seen.index(link) :], link]
-                raise check.fail(
-                    "link",
-                    link,
-                    f"the joints form a cycle ({' -> '.join(reversed(cycle))})",
-                    "a URDF is a tree: remove one joint of the cycle",
-                )
-            seen.append(link)
+    _check_acyclic(links, parent_of, check)
     if len(roots) != 1:
         raise check.fail(
             "robot",
@@ -285,6 +275,49 @@ def _tree(
             "connect every link to one tree with joints (one link that is no joint's child)",
         )
     return roots[0], parent_of
+
+
+def _check_acyclic(links, parent_of: dict[str, tuple[str, str]], check: _Checker) -> None:
+    """Raise if walking up from a link comes back to it (every link of a cycle has a parent).
+
+    Each link is walked over once: a walk stops at a link an earlier walk reached the root from,
+    so the check takes O(number of links) for any shape of tree (a chain of 10,000 links too).
+    """
+    done: set[str] = set()
+    for start in links:
+        path: dict[str, int] = {}  # link -> its position on this walk
+        link = start
+        while link not in done:
+            if link in path:
+                cycle = [*list(path)[path[link] :], link]
+                raise check.fail(
+                    "link",
+                    link,
+                    f"the joints form a cycle ({' -> '.join(reversed(cycle))})",
+                    "a URDF is a tree: remove one joint of the cycle",
+                )
+            path[link] = len(path)
+            if link not in parent_of:
+                break
+            link = parent_of[link][0]
+        done.update(path)
+
+
+def _depth(links, parent_of: dict[str, tuple[str, str]]) -> tuple[int, str]:
+    """The largest number of joints between the root and a link, and that link (O(links))."""
+    depth: dict[str, int] = {}
+    for start in links:
+        chain = []
+        link = start
+        while link not in depth and link in parent_of:
+            chain.append(link)
+            link = parent_of[link][0]
+        value = depth.setdefault(link, 0)
+        for name in reversed(chain):
+            value += 1
+            depth[name] = value
+    deepest = max(depth, key=depth.__getitem__)
+    return depth[deepest], deepest
 
 
 def _moving(links, parent_of, joints) -> dict[str, bool]:
@@ -478,8 +511,12 @@ def _check_inertial(name: str, link: ET.Element, moves: bool, check: _Checker) -
         )
 
 
-def validate_urdf(text: str | bytes, source: str = "<string>", strict: bool = True) -> ET.Element:
+def validate_urdf(
+    text: str | bytes, source: str = "<string>", strict: bool = True, max_depth: int | None = None
+) -> ET.Element:
     """Check URDF text (see the module docstring) and return its parsed ``<robot>`` element.
+
+    Every check takes time proportional to the size of the file.
 
     Args:
         text: The URDF XML.
@@ -488,6 +525,8 @@ def validate_urdf(text: str | bytes, source: str = "<string>", strict: bool = Tr
             example-robot-data's), implausible masses and inertias, a ``<limit>`` without lower
             or upper and a ``<mimic>`` of a missing joint give one warning instead of an error.
             The structure and the numbers are always checked.
+        max_depth: If given, the most joints allowed between the root and a link (see
+            :data:`PINOCCHIO_MAX_DEPTH`).
 
     Raises:
         URDFError: With ``path``, ``element`` and ``name`` of the first problem found.
@@ -499,6 +538,16 @@ def validate_urdf(text: str | bytes, source: str = "<string>", strict: bool = Tr
         raise check.fail("robot", "", "it has no <link>", "a robot needs at least one link")
     joints = _names(root, "joint", check)
     _, parent_of = _tree(links, joints, check)
+    depth, deepest = _depth(links, parent_of)
+    if max_depth is not None and depth > max_depth:
+        raise check.fail(
+            "link",
+            deepest,
+            f"it is {depth} joints below the root link, deeper than the {max_depth} hydromanip "
+            "accepts (Pinocchio's URDF parser recurses once per level and overflows the stack "
+            "some thousands of levels deep)",
+            "merge chains of fixed joints into single links",
+        )
     for tag, elements in (("link", links), ("joint", joints)):
         for name, el in elements.items():
             check.all_numbers(tag, name, el)
