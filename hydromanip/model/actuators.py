@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hydromanip.errors import ConfigError, TOMLSyntaxError, UnknownKeyError, closest
+from hydromanip.model._inputs import TOML_FILE_CAP, read_regular
 
 _CIRCUIT_KEYS = ("supply_pressure", "tank_pressure", "density", "port_diameter")
 _CYLINDER_KEYS = (
@@ -310,8 +311,9 @@ def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
 def load_actuators(path: str | Path) -> ActuatorConfig:
     """Read and parse an actuators TOML file (see the module docstring for the format)."""
     path = Path(path)
+    fix = "give a TOML file (see docs/own_arm.md)"
     try:
-        text = path.read_text()
+        text = read_regular(path, TOML_FILE_CAP, "actuators file", fix, ConfigError).decode()
     except FileNotFoundError as exc:
         raise ConfigError(f"actuators file {path} does not exist; check --actuators") from exc
     except (OSError, UnicodeDecodeError) as exc:

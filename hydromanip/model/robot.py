@@ -21,6 +21,7 @@ from pathlib import Path
 import pinocchio as pin
 
 from hydromanip.errors import FrameNotFoundError, RobotError, URDFError, URDFWarning, one_line
+from hydromanip.model._inputs import ROBOT_FILE_CAP, read_regular
 from hydromanip.model.validate import PINOCCHIO_MAX_DEPTH, validate_urdf
 
 #: The paper's arm, shipped as package data (found from any working directory).
@@ -222,8 +223,12 @@ def robot_from_urdf(
 
 
 def _read_robot_file(path: Path) -> str:
+    """The text of a robot file: a regular file of at most 64 MiB (``_inputs.ROBOT_FILE_CAP``)."""
+    fix = "give a .urdf or .xacro file"
     try:
-        data = path.read_bytes()
+        data = read_regular(path, ROBOT_FILE_CAP, "robot file", fix, RobotError)
+    except FileNotFoundError:
+        raise RobotError(f"robot file {path} does not exist; check --robot") from None
     except OSError as exc:
         raise RobotError(f"cannot read robot file {path}: {exc.strerror}; check --robot") from exc
     try:
@@ -259,11 +264,7 @@ def load_robot(
     """
     path = Path(spec) if spec is not None else DEFAULT_ROBOT
     text = str(spec) if spec is not None else ""
-    if spec is None or text.endswith((".xacro", ".urdf", ".xml")) or path.exists():
-        if path.is_dir():
-            raise RobotError(f"robot file {path} is a directory; give a .urdf or .xacro file")
-        if not path.is_file():
-            raise RobotError(f"robot file {path} does not exist; check --robot")
+    if spec is None or text.endswith((".xacro", ".urdf", ".xml")) or os.path.lexists(path):
         content = _read_robot_file(path)
         if not content.strip():
             raise URDFError(
