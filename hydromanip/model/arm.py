@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from hydromanip.errors import ConfigError, FrameNotFoundError, RobotError
 from hydromanip.model.actuators import ActuatorConfig, Circuit, Cylinder, PinPoint, Rotary
-from hydromanip.model.robot import Robot, frame_id
+from hydromanip.model.robot import Robot, check_analysable, frame_id
 
 #: Displacement of a default rotary actuator when the URDF gives no effort limit [m^3/rad].
 FALLBACK_DISPLACEMENT = 1.0e-5
@@ -152,6 +152,7 @@ def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm
         ConfigError: A joint in the file that the model does not have, or a multi-DOF joint.
         FrameNotFoundError: A pin frame or link that does not exist (lists those that do).
     """
+    check_analysable(robot)
     all_joints = robot.joint_names
     model = _lock_off_chain_joints(robot)
     if not (np.isfinite(payload) and payload >= 0):

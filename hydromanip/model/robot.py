@@ -14,6 +14,7 @@ import os
 import sys
 import tempfile
 import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,6 +104,43 @@ class Robot:
     def joint_names(self) -> tuple[str, ...]:
         """Names of the moving joints in model order (1..n in the files)."""
         return tuple(self.model.names[1:])
+
+
+def check_analysable(robot: Robot) -> None:
+    """Refuse a robot whose end-effector chain hydromanip cannot analyse (before any work).
+
+    - A ``<mimic>`` joint on the chain: Pinocchio's default URDF model makes it an independent
+      joint, so the analysis would move it freely instead of by the mimic rule. (Mimic joints
+      off the chain, such as a gripper's second finger, are locked with the other joints there.)
+    - A chain of prismatic joints only (a gantry): its Jacobian does not depend on q, and the
+      trajectory solver, the ellipsoids' derivatives and the nominal actuators assume a joint
+      that turns.
+
+    Raises:
+        RobotError: Naming the joint and the reason.
+    """
+    model = robot.model
+    chain = [model.names[j] for j in model.supports[model.frames[robot.ee_id].parentJoint][1:]]
+    mimics = {
+        joint.get("name"): joint.find("mimic").get("joint", "")
+        for joint in ET.fromstring(robot.urdf).iter("joint")
+        if joint.find("mimic") is not None
+    }
+    for name in chain:
+        if name in mimics:
+            raise RobotError(
+                f"{robot.source}: joint {name!r} mimics joint {mimics[name]!r} and moves the "
+                f"end-effector frame {robot.ee_frame!r}; hydromanip does not support mimic joints "
+                "on the end effector's chain: make it an independent joint (remove <mimic>) or "
+                "fixed, or choose another --ee"
+            )
+    if chain and not any(_is_revolute(model.joints[model.getJointId(n)]) for n in chain):
+        raise RobotError(
+            f"{robot.source}: every joint moving the end-effector frame {robot.ee_frame!r} is "
+            f"prismatic ({', '.join(chain)}); hydromanip analyses arms with at least one "
+            "revolute joint on that chain (a gantry's Jacobian is constant): add one, or "
+            "choose another --ee"
+        )
 
 
 def expand_xacro(
