@@ -20,7 +20,7 @@ import pytest
 from hydromanip.cli import main
 from hydromanip.errors import XacroError, XacroSandboxError
 from hydromanip.model._xacro import expand
-from hydromanip.model.robot import DEFAULT_ROBOT, load_robot
+from hydromanip.model.robot import DEFAULT_ROBOT
 
 ROBOT = '<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">{body}<link name="a"/></robot>'
 #: A payload that reaches os.system through dunder strings used as dictionary keys (issue 16).
@@ -74,8 +74,8 @@ CASES = {
     "$(eval ...) with an import": (
         {
             "robot/r.xacro": ROBOT.format(
-                body='<xacro:property name="p" value="__import__(\'os\').system(\'touch MARKER\')"/>'
-                '<a x="$(eval ${p})"/>'
+                body='<xacro:property name="p" '
+                "value=\"__import__('os').system('touch MARKER')\"/><a x=\"$(eval ${p})\"/>"
             )
         },
         False,
@@ -295,7 +295,8 @@ def test_xacro_child_does_not_outlive_a_killed_parent(tmp_path):
         "threading.Thread(target=expand, args=(sys.argv[1],), daemon=True).start()\n"
         "time.sleep(3)\n"
         "tasks = f'/proc/{os.getpid()}/task'\n"
-        "kids = [k for t in os.listdir(tasks) for k in open(f'{tasks}/{t}/children').read().split()]\n"
+        "kids = [k for t in os.listdir(tasks)\n"
+        "        for k in open(f'{tasks}/{t}/children').read().split()]\n"
         "open(sys.argv[2], 'w').write(' '.join(kids))\n"
         "os._exit(0)\n"
     )

@@ -130,7 +130,7 @@ def expand(path: str | Path, args: dict[str, str] | None = None, timeout: float 
     detail = reply.get("message", "")
     kind = reply.get("kind", "")
     where = reply.get("where", "")
-    if kind == "Forbidden":
+    if kind == "ForbiddenError":
         raise XacroSandboxError(
             f"xacro refused {path}: {detail}{' (' + where + ')' if where else ''}; a robot file "
             "may not run code, read files outside its directory or read the environment "

@@ -118,10 +118,10 @@ def _chain(exc: BaseException):
 
 
 def _kind(exc: BaseException) -> str:
-    """"Forbidden" if the sandbox refused something, else the name of the exception, or of the
+    """ "ForbiddenError" if the sandbox refused something, else the name of the exception, or of the
     RecursionError/MemoryError that xacro wrapped."""
     for link in _chain(exc):
-        if type(link).__name__ in ("Forbidden", "RecursionError", "MemoryError"):
+        if type(link).__name__ in ("ForbiddenError", "RecursionError", "MemoryError"):
             return type(link).__name__
     return type(exc).__name__
 
@@ -129,7 +129,7 @@ def _kind(exc: BaseException) -> str:
 def _message(exc: BaseException) -> str:
     """The sandbox's own message if it refused something, else xacro's, on one line."""
     for link in _chain(exc):
-        if type(link).__name__ == "Forbidden":
+        if type(link).__name__ == "ForbiddenError":
             return _one_line(link)
     return _one_line(exc) or type(exc).__name__
 

@@ -16,7 +16,7 @@ interprets the tree itself, node by node, so that only these can happen:
   ``min``, ``range``, ``int``, ..., xacro's ``arg``, ``load_yaml``, ``dotify``, ``tokenize``,
   ``fatal`` and message functions), of those methods, and nothing else.
 
-Refused, with :class:`Forbidden`: any name or attribute starting with ``_``, a string key or
+Refused, with :class:`ForbiddenError`: any name or attribute starting with ``_``, a string key or
 keyword containing ``__``, ``lambda``, comprehensions, ``:=``, calls of anything not listed,
 and attributes of anything else. The objects an expression can reach are therefore data and the
 listed functions; none of them leads to a class, a module, a frame or a file.
@@ -62,10 +62,47 @@ _COMPARE = {
 }
 
 _STR_METHODS = frozenset(
-    "capitalize casefold center count endswith expandtabs find index isalnum isalpha isdecimal "
-    "isdigit islower isnumeric isspace istitle isupper join ljust lower lstrip partition "
-    "removeprefix removesuffix replace rfind rindex rjust rpartition rsplit rstrip split "
-    "splitlines startswith strip swapcase title upper zfill".split()
+    [
+        "capitalize",
+        "casefold",
+        "center",
+        "count",
+        "endswith",
+        "expandtabs",
+        "find",
+        "index",
+        "isalnum",
+        "isalpha",
+        "isdecimal",
+        "isdigit",
+        "islower",
+        "isnumeric",
+        "isspace",
+        "istitle",
+        "isupper",
+        "join",
+        "ljust",
+        "lower",
+        "lstrip",
+        "partition",
+        "removeprefix",
+        "removesuffix",
+        "replace",
+        "rfind",
+        "rindex",
+        "rjust",
+        "rpartition",
+        "rsplit",
+        "rstrip",
+        "split",
+        "splitlines",
+        "startswith",
+        "strip",
+        "swapcase",
+        "title",
+        "upper",
+        "zfill",
+    ]
 )
 #: type -> the attributes an expression may read on a value of that type (checked in order).
 _METHODS: tuple[tuple[type, frozenset[str]], ...] = (
@@ -81,16 +118,58 @@ _METHODS: tuple[tuple[type, frozenset[str]], ...] = (
 
 #: Builtins a robot file may call (xacro's ``python`` namespace without ``type``, ``vars``,
 #: ``hash`` and the like).
-_BUILTINS = (
-    "abs all any bool complex dict divmod enumerate filter float frozenset int isinstance "
-    "issubclass len list map max min ord range repr reversed round set slice sorted str sum "
-    "tuple zip"
-).split()
+_BUILTINS = [
+    "abs",
+    "all",
+    "any",
+    "bool",
+    "complex",
+    "dict",
+    "divmod",
+    "enumerate",
+    "filter",
+    "float",
+    "frozenset",
+    "int",
+    "isinstance",
+    "issubclass",
+    "len",
+    "list",
+    "map",
+    "max",
+    "min",
+    "ord",
+    "range",
+    "repr",
+    "reversed",
+    "round",
+    "set",
+    "slice",
+    "sorted",
+    "str",
+    "sum",
+    "tuple",
+    "zip",
+]
 #: The builtins xacro exposes as global names too.
-_GLOBAL_BUILTINS = "list dict map len str float int bool min max round sorted range".split()
+_GLOBAL_BUILTINS = [
+    "list",
+    "dict",
+    "map",
+    "len",
+    "str",
+    "float",
+    "int",
+    "bool",
+    "min",
+    "max",
+    "round",
+    "sorted",
+    "range",
+]
 
 
-class Forbidden(Exception):
+class ForbiddenError(Exception):
     """A robot file asked for something the sandbox does not allow (the message says what)."""
 
 
@@ -143,7 +222,9 @@ class Evaluator:
         (evaluation checks again, for the names and keys only known then)."""
         for node in ast.walk(tree):
             if isinstance(node, ast.expr) and not hasattr(self, "_" + type(node).__name__):
-                raise Forbidden(f"{_describe(node)} is not allowed in a robot file's expression")
+                raise ForbiddenError(
+                    f"{_describe(node)} is not allowed in a robot file's expression"
+                )
             if isinstance(node, ast.Name):
                 _check_name(node.id, "name")
             elif isinstance(node, ast.Attribute):
@@ -156,7 +237,7 @@ class Evaluator:
     def _eval(self, node: ast.AST, symbols) -> object:
         visit = getattr(self, "_" + type(node).__name__, None)
         if visit is None:
-            raise Forbidden(f"{_describe(node)} is not allowed in a robot file's expression")
+            raise ForbiddenError(f"{_describe(node)} is not allowed in a robot file")
         return visit(node, symbols)
 
     # --- leaves
@@ -171,7 +252,7 @@ class Evaluator:
     def _BinOp(self, node, symbols):
         op = _BINARY.get(type(node.op))
         if op is None:
-            raise Forbidden(f"the operator {type(node.op).__name__} is not allowed")
+            raise ForbiddenError(f"the operator {type(node.op).__name__} is not allowed")
         return op(self._eval(node.left, symbols), self._eval(node.right, symbols))
 
     def _UnaryOp(self, node, symbols):
@@ -230,14 +311,14 @@ class Evaluator:
     def _mapping(self, node, symbols) -> dict:
         value = self._data(self._eval(node, symbols))
         if not isinstance(value, dict):
-            raise Forbidden("'**' needs a dict")
+            raise ForbiddenError("'**' needs a dict")
         for key in value:
             _key(key)
         return value
 
     def _data(self, value):
         if isinstance(value, xacro.Table):
-            raise Forbidden("a xacro namespace is not a value; name one of its properties")
+            raise ForbiddenError("a xacro namespace is not a value; name one of its properties")
         return value
 
     def _JoinedStr(self, node, symbols):
@@ -273,14 +354,14 @@ class Evaluator:
                 break
         if isinstance(value, xacro.YamlDictWrapper):  # cfg.key
             return value[node.attr]
-        raise Forbidden(
+        raise ForbiddenError(
             f"attribute {node.attr!r} of a {type(value).__name__} value is not allowed"
         )
 
     def _Call(self, node, symbols):
         func = self._eval(node.func, symbols)
         if not self._may_call(func):
-            raise Forbidden(f"calling {_describe_value(func)} is not allowed in a robot file")
+            raise ForbiddenError(f"calling {_describe_value(func)} is not allowed in a robot file")
         args = self._items(node.args, symbols)
         kwargs = {}
         for keyword in node.keywords:
@@ -290,7 +371,7 @@ class Evaluator:
                 kwargs[_key(keyword.arg)] = self._eval(keyword.value, symbols)
         for value in (*args, *kwargs.values()):
             if callable(value) and not self._may_call(value):  # map(f, ...), sorted(key=f)
-                raise Forbidden(f"passing {_describe_value(value)} is not allowed")
+                raise ForbiddenError(f"passing {_describe_value(value)} is not allowed")
         return func(*args, **kwargs)
 
     def _may_call(self, func) -> bool:
@@ -305,13 +386,13 @@ class Evaluator:
 
 
 def _lookup(symbols, name: str):
-    """``symbols[name]``; a Python builtin left out of the whitelist is Forbidden, any other
+    """``symbols[name]``; a Python builtin left out of the whitelist is ForbiddenError, any other
     missing name a NameError (as xacro words it)."""
     try:
         return symbols[name]
     except KeyError:
         if hasattr(builtins, name):
-            raise Forbidden(
+            raise ForbiddenError(
                 f"{name!r} is not available to a robot file's expressions (only math functions "
                 "and data builtins such as len, min, range, int, str are)"
             ) from None
@@ -320,12 +401,12 @@ def _lookup(symbols, name: str):
 
 def _check_name(name: str, what: str) -> None:
     if name.startswith("_"):
-        raise Forbidden(f"the {what} {name!r} starts with '_', which a robot file may not use")
+        raise ForbiddenError(f"the {what} {name!r} starts with '_', which a robot file may not use")
 
 
 def _key(key):
     if isinstance(key, str) and "__" in key:
-        raise Forbidden(f"the key {key!r} contains '__', which a robot file may not use")
+        raise ForbiddenError(f"the key {key!r} contains '__', which a robot file may not use")
     return key
 
 

@@ -25,7 +25,7 @@ import xml.dom.minidom
 
 from hydromanip.errors import HydromanipError
 from hydromanip.model._inputs import ROBOT_FILE_CAP, read_regular
-from hydromanip.model._xacro_eval import Evaluator, Forbidden, global_symbols
+from hydromanip.model._xacro_eval import Evaluator, ForbiddenError, global_symbols
 
 #: Audit events refused outright (prefixes): commands, processes, sockets, native code, changes
 #: to the file system or the environment, code execution.
@@ -69,7 +69,7 @@ _REFUSED_EVENTS = (
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_TRUNC
 
 
-class _Refused(HydromanipError):
+class _RefusedError(HydromanipError):
     """A file the sandbox does not read (refused by :func:`read_regular`)."""
 
 
@@ -105,10 +105,10 @@ class _Sandbox:
         substitution_args._env = substitution_args._optenv = self.env
 
     def check(self, filename: str, what: str) -> str:
-        """``filename`` if it lies under an allowed directory (after symlinks), else Forbidden."""
+        """``filename`` if it lies under an allowed directory (after symlinks); else raise."""
         if not _inside(filename, self.roots):
             allowed = " or ".join(self.roots)
-            raise Forbidden(
+            raise ForbiddenError(
                 f"{what} {filename!r} is outside the directories a robot file may read "
                 f"({allowed}); copy it beside the robot file"
             )
@@ -118,9 +118,9 @@ class _Sandbox:
         self.check(filename, what)
         fix = "a robot file reads only regular files"
         try:
-            return read_regular(filename, ROBOT_FILE_CAP, what, fix, _Refused)
-        except _Refused as exc:
-            raise Forbidden(str(exc)) from None
+            return read_regular(filename, ROBOT_FILE_CAP, what, fix, _RefusedError)
+        except _RefusedError as exc:
+            raise ForbiddenError(str(exc)) from None
 
     def parse(self, inp, filename=None):
         if inp is not None:
@@ -142,7 +142,9 @@ class _Sandbox:
 
     def eval_extension(self, text: str):
         if text.strip() == "$(cwd)":
-            raise Forbidden("$(cwd) is not allowed: a robot file may not depend on where it is run")
+            raise ForbiddenError(
+                "$(cwd) is not allowed: a robot file may not depend on where it is run"
+            )
         return self.original["eval_extension"](text)
 
     def eval_substitution(self, expr: str, context: dict) -> str:
@@ -165,14 +167,14 @@ class _Sandbox:
                 return folder
             parent = os.path.dirname(folder)
             if parent == folder:
-                raise Forbidden(
+                raise ForbiddenError(
                     f"$(find {package}): no directory named {package!r} contains the robot file "
                     f"{self.top}; hydromanip resolves $(find PKG) only to such a directory"
                 )
             folder = parent
 
     def env(self, resolved, a, args, context):
-        raise Forbidden(
+        raise ForbiddenError(
             f"$({a}) is not allowed: a robot file may not read environment variables; pass the "
             "value as a xacro argument NAME:=VALUE and write $(arg NAME)"
         )
@@ -181,28 +183,28 @@ class _Sandbox:
         """The audit hook: refuse the events above, writes, and reads outside the roots and
         Python's own directories."""
         if event.startswith(_REFUSED_EVENTS):
-            raise Forbidden(f"the robot file tried {event!r}, which the sandbox refuses")
+            raise ForbiddenError(f"the robot file tried {event!r}, which the sandbox refuses")
         if event == "open":
             path, mode, flags = args
             writes = (flags or 0) & _WRITE_FLAGS or any(c in (mode or "") for c in "wax+")
             if writes:
-                raise Forbidden(f"writing {path!r} is not allowed in a robot file")
+                raise ForbiddenError(f"writing {path!r} is not allowed in a robot file")
             if isinstance(path, str) and not _inside(path, self.roots + self.python_dirs):
-                raise Forbidden(f"reading {path!r} is not allowed in a robot file")
+                raise ForbiddenError(f"reading {path!r} is not allowed in a robot file")
         elif event in ("os.listdir", "os.scandir", "glob.glob") and args:
             path = args[0] if isinstance(args[0], str) else "."
             folder = (os.path.dirname(path) or ".") if event == "glob.glob" else path
             if not _inside(folder, self.roots):
-                raise Forbidden(f"listing {path!r} is not allowed in a robot file")
+                raise ForbiddenError(f"listing {path!r} is not allowed in a robot file")
 
 
 def _preload() -> None:
     """Import now what xacro imports lazily (the audit hook refuses imports later)."""
-    import xml.dom.expatbuilder  # noqa: F401  (xml.dom.minidom.parse/parseString)
+    import xml.dom.expatbuilder
     import xml.dom.minicompat  # noqa: F401
 
-    import yaml  # noqa: F401  (load_yaml)
     import xacro.substitution_args  # noqa: F401
+    import yaml  # noqa: F401  (load_yaml)
 
 
 def install(xacro, path: str) -> None:
