@@ -222,9 +222,7 @@ class Evaluator:
         (evaluation checks again, for the names and keys only known then)."""
         for node in ast.walk(tree):
             if isinstance(node, ast.expr) and not hasattr(self, "_" + type(node).__name__):
-                raise ForbiddenError(
-                    f"{_describe(node)} is not allowed in a robot file's expression"
-                )
+                raise ForbiddenError(f"{_describe(node)} is not allowed in a robot file")
             if isinstance(node, ast.Name):
                 _check_name(node.id, "name")
             elif isinstance(node, ast.Attribute):
