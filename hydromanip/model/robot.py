@@ -14,6 +14,7 @@ import os
 import sys
 import tempfile
 import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +22,8 @@ from pathlib import Path
 import pinocchio as pin
 
 from hydromanip.errors import FrameNotFoundError, RobotError, URDFError, URDFWarning, one_line
-from hydromanip.model.validate import validate_urdf
+from hydromanip.model._inputs import ROBOT_FILE_CAP, read_regular
+from hydromanip.model.validate import PINOCCHIO_MAX_DEPTH, validate_urdf
 
 #: The paper's arm, shipped as package data (found from any working directory).
 DEFAULT_ROBOT = Path(__file__).resolve().parents[1] / "data" / "hydraulic_arm_3dof.urdf.xacro"
@@ -102,6 +104,43 @@ class Robot:
     def joint_names(self) -> tuple[str, ...]:
         """Names of the moving joints in model order (1..n in the files)."""
         return tuple(self.model.names[1:])
+
+
+def check_analysable(robot: Robot) -> None:
+    """Refuse a robot whose end-effector chain hydromanip cannot analyse (before any work).
+
+    - A ``<mimic>`` joint on the chain: Pinocchio's default URDF model makes it an independent
+      joint, so the analysis would move it freely instead of by the mimic rule. (Mimic joints
+      off the chain, such as a gripper's second finger, are locked with the other joints there.)
+    - A chain of prismatic joints only (a gantry): its Jacobian does not depend on q, and the
+      trajectory solver, the ellipsoids' derivatives and the nominal actuators assume a joint
+      that turns.
+
+    Raises:
+        RobotError: Naming the joint and the reason.
+    """
+    model = robot.model
+    chain = [model.names[j] for j in model.supports[model.frames[robot.ee_id].parentJoint][1:]]
+    mimics = {
+        joint.get("name"): joint.find("mimic").get("joint", "")
+        for joint in ET.fromstring(robot.urdf).iter("joint")
+        if joint.find("mimic") is not None
+    }
+    for name in chain:
+        if name in mimics:
+            raise RobotError(
+                f"{robot.source}: joint {name!r} mimics joint {mimics[name]!r} and moves the "
+                f"end-effector frame {robot.ee_frame!r}; hydromanip does not support mimic joints "
+                "on the end effector's chain: make it an independent joint (remove <mimic>) or "
+                "fixed, or choose another --ee"
+            )
+    if chain and not any(_is_revolute(model.joints[model.getJointId(n)]) for n in chain):
+        raise RobotError(
+            f"{robot.source}: every joint moving the end-effector frame {robot.ee_frame!r} is "
+            f"prismatic ({', '.join(chain)}); hydromanip analyses arms with at least one "
+            "revolute joint on that chain (a gantry's Jacobian is constant): add one, or "
+            "choose another --ee"
+        )
 
 
 def expand_xacro(
@@ -193,7 +232,7 @@ def robot_from_urdf(
         RobotError: If Pinocchio cannot build the model, or it has no moving joint.
         FrameNotFoundError: If ``ee`` is not a frame of the model (lists the ones that are).
     """
-    validate_urdf(urdf, source, strict=strict)
+    validate_urdf(urdf, source, strict=strict, max_depth=PINOCCHIO_MAX_DEPTH)
     with _c_stderr() as printed:
         try:
             model = pin.buildModelFromXML(urdf)
@@ -222,8 +261,12 @@ def robot_from_urdf(
 
 
 def _read_robot_file(path: Path) -> str:
+    """The text of a robot file: a regular file of at most 64 MiB (``_inputs.ROBOT_FILE_CAP``)."""
+    fix = "give a .urdf or .xacro file"
     try:
-        data = path.read_bytes()
+        data = read_regular(path, ROBOT_FILE_CAP, "robot file", fix, RobotError)
+    except FileNotFoundError:
+        raise RobotError(f"robot file {path} does not exist; check --robot") from None
     except OSError as exc:
         raise RobotError(f"cannot read robot file {path}: {exc.strerror}; check --robot") from exc
     try:
@@ -259,11 +302,7 @@ def load_robot(
     """
     path = Path(spec) if spec is not None else DEFAULT_ROBOT
     text = str(spec) if spec is not None else ""
-    if spec is None or text.endswith((".xacro", ".urdf", ".xml")) or path.exists():
-        if path.is_dir():
-            raise RobotError(f"robot file {path} is a directory; give a .urdf or .xacro file")
-        if not path.is_file():
-            raise RobotError(f"robot file {path} does not exist; check --robot")
+    if spec is None or text.endswith((".xacro", ".urdf", ".xml")) or os.path.lexists(path):
         content = _read_robot_file(path)
         if not content.strip():
             raise URDFError(
