@@ -8,13 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from eigenpy import PartialPivLU
 
 from hydromanip._chunks import chunks
 from hydromanip.errors import ConfigError, TrajectoryError
 from hydromanip.model.arm import Arm
-from hydromanip.physics.batch import add, as_array, mul, point_bias_acceleration
-from hydromanip.physics.kinematics import chain_of
+from hydromanip.physics.batch import as_array, point_bias_acceleration
+from hydromanip.physics.ik import solve_position
+from hydromanip.physics.kinematics import _LWA, chain_of
 
 
 def _finite_vector(value, name: str) -> np.ndarray:
@@ -158,8 +158,7 @@ class JointTrajectory:
     damped: np.ndarray | None = None
 
 
-#: Below this estimate of sigma_min / sigma_max of J the rate solve switches from LU to damped
-#: least squares.
+#: Below this sigma_min / sigma_max of J the rate solve is damped least squares.
 _DAMP_BELOW = 1e-4
 #: Largest damping lambda of the damped least squares, relative to the largest singular value.
 _DAMPING = 1e-3
@@ -170,10 +169,17 @@ _POSTURE_GAIN = 5.0
 _WARMUP_LAPS, _PERIODIC_TOL = 30, 1e-10
 
 
+def _well_conditioned(s: np.ndarray) -> np.ndarray:
+    """Where the singular values ``s`` (..., k), largest first, give sigma_min / sigma_max at
+    or above _DAMP_BELOW: the rate solve is then the plain (pseudo-)inverse."""
+    return s[..., -1] >= _DAMP_BELOW * s[..., 0]
+
+
 class _RateSolver:
-    """dq from J dq = b: LU for a well-conditioned square J; otherwise damped least squares
-    (the damping grows as the smallest singular value falls, Maciejewski & Klein) with, for a
-    redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null space."""
+    """dq from J dq = b by the SVD of J: the (pseudo-)inverse where J is well conditioned;
+    otherwise damped least squares (the damping grows as the smallest singular value falls,
+    Maciejewski & Klein) with, for a redundant arm, a posture term (I - J^+ J) k (q_mid - q)
+    in the null space."""
 
     def __init__(self, arm: Arm, redundant: bool):
         finite, self.mid, _ = _limits(arm)
@@ -189,20 +195,12 @@ class _RateSolver:
     def __call__(self, J: np.ndarray, b: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """Solve J dq = b; for m < n add the projection of ``z`` on the null space of J."""
         m, n = J.shape
-        if m == n:
-            # Eigen's LU (eigenpy: Pinocchio's bindings), 2.2 us a call against LAPACK gesv's
-            # 0.8 us through scipy, whose import costs a run ~0.3 s (scipy 1.17's array API)
-            lu = PartialPivLU(J)
-            U = lu.matrixLU()
-            # The last pivot of partial-pivoting LU against the first: a cheap estimate of
-            # sigma_min / sigma_max (exact for triangular J, within a few x otherwise).
-            if abs(U.item(-1)) > _DAMP_BELOW * abs(U.item(0)):
-                self.damped = False
-                return lu.solve(b)
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
-        self.damped = bool(m == n or s[-1] < _DAMP_BELOW * max(s[0], 1e-300))
+        self.damped = not bool(_well_conditioned(s))
         lam2 = (_DAMPING * s[0]) ** 2 if self.damped else 0.0
-        dq = Vt.T @ ((s / (s**2 + lam2)) * (U.T @ b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gain = np.where(s > 0, s / (s**2 + lam2), 0.0)
+        dq = Vt.T @ (gain * (U.T @ b))
         if m < n and z is not None:
             dq += z - Vt.T @ (Vt @ z)
         return dq
@@ -224,9 +222,6 @@ class _EndEffector:
         return oMf.translation, (oMf.rotation if rotation else None), J
 
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
 def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds):
     """Closest approach of the end effector to ``x`` within the joint limits: (distance [m], q)."""
     from scipy.optimize import least_squares  # ~0.1 s to import; most runs never need it
@@ -246,19 +241,15 @@ def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds
 
 
 def _newton(arm: Arm, x: np.ndarray, q: np.ndarray, pos: list[int], bounds, iterations=8):
-    """Gauss-Newton (minimum-norm steps) from a warm start ``q``: (distance [m], q) if it puts
-    the end effector within 1e-12 m of ``x`` inside ``bounds``, else None (the caller then
-    runs the bounded least squares). ~20x cheaper than least_squares from a nearby start."""
-    ee, target = _EndEffector(arm), np.asarray(x, float)[pos]
-    for _ in range(iterations):
-        xq, _, J6 = ee(q, rotation=False)
-        r = xq[pos] - target
-        dist = float(np.linalg.norm(r))
-        if dist < 1e-12:
-            inside = np.all(q >= bounds[0]) and np.all(q <= bounds[1])
-            return (dist, q) if inside else None
-        q = pin.integrate(arm.model, q, -np.linalg.lstsq(J6[pos], r, rcond=None)[0])
-    return None
+    """Gauss-Newton (:func:`hydromanip.physics.ik.solve_position`) from a warm start ``q``:
+    (distance [m], q) if it puts the end effector within 1e-12 m of ``x`` inside ``bounds``,
+    else None (the caller then runs the bounded least squares). ~20x cheaper than
+    least_squares from a nearby start."""
+    target = np.asarray(x, float)[pos]
+    sol = solve_position(
+        arm, target, q, pos, lower=bounds[0], upper=bounds[1], iterations=iterations
+    )
+    return (sol.distance, sol.q) if sol.converged else None
 
 
 def _limits(arm: Arm):
@@ -468,69 +459,6 @@ def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate
     return h00 * Qn[seg] + h10 * dQn[seg] + h01 * Qn[seg + 1] + h11 * dQn[seg + 1]
 
 
-class _BatchLU:
-    """Partial-pivoting LU of a stack of small square matrices (the pivot choice of LAPACK
-    getrf and of Eigen's PartialPivLU, which the per-step rate solver uses: the first largest
-    |entry| of the column), structure of arrays: ``A[i][j]`` is entry
-    (i, j) over the K matrices, a float or a (K,) array."""
-
-    def __init__(self, A: list):
-        n = len(A)
-        K = max(np.size(v) for row in A for v in row)
-        U = [[np.array(np.broadcast_to(v, (K,)), dtype=float) for v in row] for row in A]
-        self.swaps = []
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for c in range(n - 1):
-                p = np.argmax(np.abs(np.stack([U[i][c] for i in range(c, n)])), axis=0)
-                self.swaps.append(p)
-                U[c:] = _swap(U[c:], p)
-                for i in range(c + 1, n):
-                    low = U[i][c] = U[i][c] / U[c][c]
-                    for j in range(c + 1, n):
-                        U[i][j] = U[i][j] - low * U[c][j]
-        self.U, self.n = U, n
-
-    def well_conditioned(self) -> np.ndarray:
-        """:class:`_RateSolver`'s test: the last pivot against the first, > _DAMP_BELOW."""
-        with np.errstate(invalid="ignore"):
-            return np.abs(self.U[-1][-1]) > _DAMP_BELOW * np.abs(self.U[0][0])
-
-    def solve(self, b: list) -> list:
-        """x of A x = b, ``b`` a list of n (K,) arrays (meaningless where a pivot is 0)."""
-        n, U = self.n, self.U
-        y = list(b)
-        for c, p in enumerate(self.swaps):
-            y[c:] = _swap(y[c:], p)
-        x = [None] * n
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for i in range(n):
-                for j in range(i):
-                    y[i] = y[i] - U[i][j] * y[j]
-            for i in reversed(range(n)):
-                s = y[i]
-                for j in range(i + 1, n):
-                    s = s - U[i][j] * x[j]
-                x[i] = s / U[i][i]
-        return x
-
-
-def _sum(values: list):
-    """Sum of Values (floats or arrays), folding 0 constants."""
-    return functools.reduce(add, values, 0.0)
-
-
-def _swap(rows: list, p: np.ndarray) -> list:
-    """``rows`` with, per batch entry, row 0 and row p exchanged (a row: an array or a list of
-    arrays)."""
-    if len(rows) == 1:
-        return rows
-    if isinstance(rows[0], list):
-        cols = [_swap([r[j] for r in rows], p) for j in range(len(rows[0]))]
-        return [[col[i] for col in cols] for i in range(len(rows))]
-    top = np.choose(p, rows)
-    return [top] + [np.where(p == i, rows[0], r) for i, r in enumerate(rows) if i > 0]
-
-
 #: Samples per chunk of the batched rate law (the working set stays in cache).
 _CHUNK = 16384
 
@@ -538,9 +466,9 @@ _CHUNK = 16384
 def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, ddQ, err):
     """The rate law and its derivative at all samples at once, for a square position task:
     dq = J^-1 (c - k x) (c = dx_ref + k x_ref), ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq),
-    x, J and dJ dq from :mod:`hydromanip.physics.batch`, one LU per J. Fills ``err`` everywhere and
-    ``dQ``, ``ddQ`` where J passes the solver's LU test; returns that mask (the rest need the
-    damped solve)."""
+    x, J and dJ dq from :mod:`hydromanip.physics.batch`, the solves by numpy's batched LAPACK
+    gesv. Fills ``err`` everywhere and ``dQ``, ``ddQ`` where J is well conditioned (the rate
+    solver's test); returns that mask (the rest need the damped solve)."""
     model, fid = arm.model, arm.robot.ee_id
     joint, nv = model.frames[fid].parentJoint, model.nv
     ok = np.zeros(len(Q), dtype=bool)
@@ -549,26 +477,23 @@ def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, 
         poses = chain.poses(np.ascontiguousarray(Q[sl].T))
         xs = chain.frame_position(poses, fid)
         cols = chain.point_jacobian(poses, joint, xs)
-        J = [[cols[c][r] if c in cols else 0.0 for c in range(nv)] for r in rows]
-        x = [as_array(xs[r], n) for r in rows]
-        cr, vr, ar, xr = (np.ascontiguousarray(a[sl].T) for a in (c_ref, vel_ref, acc_ref, x_ref))
-        err[sl] = np.sqrt(sum((xi - xri) ** 2 for xi, xri in zip(x, xr, strict=True)))
-        lu = _BatchLU(J)
-        good = ok[sl] = _well_conditioned(lu)
-        dq = lu.solve([c - gain * xi for c, xi in zip(cr, x, strict=True)])
-        dq = [np.where(good, d, 0.0) for d in dq]
-        bias = point_bias_acceleration(chain, poses, joint, xs, dq)
-        Jdq = [_sum([mul(Jij, d) for Jij, d in zip(row, dq, strict=True)]) for row in J]
-        db = [a + gain * (v - jd) - bias[r] for a, v, jd, r in zip(ar, vr, Jdq, rows, strict=True)]
-        ddq = lu.solve(db)
-        dQ[sl][good] = np.stack(dq, axis=1)[good]
-        ddQ[sl][good] = np.stack(ddq, axis=1)[good]
+        J = np.zeros((n, len(rows), nv))
+        for c, col in cols.items():
+            for i, r in enumerate(rows):
+                J[:, i, c] = as_array(col[r], n)
+        x = np.stack([as_array(xs[r], n) for r in rows], axis=1)
+        err[sl] = np.linalg.norm(x - x_ref[sl], axis=1)
+        good = ok[sl] = _well_conditioned(np.linalg.svd(J, compute_uv=False))
+        Jg = J[good]
+        dq = np.zeros((n, nv))
+        dq[good] = np.linalg.solve(Jg, (c_ref[sl] - gain * x)[good][..., None])[..., 0]
+        bias = point_bias_acceleration(chain, poses, joint, xs, list(dq.T))
+        bias = np.stack([as_array(bias[r], n) for r in rows], axis=1)
+        Jdq = (J @ dq[..., None])[..., 0]
+        db = acc_ref[sl] + gain * (vel_ref[sl] - Jdq) - bias
+        dQ[sl][good] = dq[good]
+        ddQ[sl][good] = np.linalg.solve(Jg, db[good][..., None])[..., 0]
     return ok
-
-
-def _well_conditioned(lu: _BatchLU) -> np.ndarray:
-    """Where the batch LU passes the rate solver's test (a hook for the tests)."""
-    return lu.well_conditioned()
 
 
 def track(
