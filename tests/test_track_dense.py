@@ -12,7 +12,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from paper_arm import fk_eq21
-from scipy.linalg import lapack
 from test_batch import _configurations, _generic_model
 from test_trajectory import ik_closed_form
 
@@ -21,6 +20,7 @@ from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 from hydromanip.physics import trajectory as tj
 from hydromanip.physics.batch import Chain, point_bias_acceleration
+from hydromanip.physics.ik import solve_position
 from hydromanip.physics.trajectory import Circle, Task, check_reachable, samples_per_step, track
 from hydromanip.studies.placement import place_circle
 
@@ -100,45 +100,6 @@ def test_bias_acceleration_equals_pinocchio_on_the_paper_arm(arm):
     qs = _configurations(arm, 200, 13)  # includes the near-singular ones
     dqs = rng.normal(size=(200, 3)) * 3
     _check_bias(arm.model, qs, dqs, [arm.robot.ee_id])
-
-
-# --- the batched LU test --------------------------------------------------------------------
-
-
-def test_batched_lu_test_equals_lapack_pivots():
-    rng = np.random.default_rng(14)
-    gesv = lapack.get_lapack_funcs("gesv", (np.zeros((2, 2)),))
-    for n in (1, 2, 3, 6):
-        A = rng.normal(size=(3000, n, n))
-        # near-singular ones: a column nearly a combination of the others, at ratios spanning
-        # the threshold 1e-4; and exactly singular ones
-        if n > 1:
-            eps = 10.0 ** rng.uniform(-8, 0, 1500)
-            A[:1500, :, -1] = (A[:1500, :, :-1] @ rng.normal(size=(1500, n - 1, 1)))[..., 0]
-            A[:1500, :, -1] += eps[:, None] * rng.normal(size=(1500, n))
-            A[1500:1600, :, -1] = A[1500:1600, :, 0]
-        A[1600:1700] = 0.0
-        lu = tj._BatchLU([[A[:, i, j] for j in range(n)] for i in range(n)])
-        mine = lu.well_conditioned()
-        # and its solve is LAPACK's where well conditioned (ratio > 1e-4: cond <~ 1e5, so the
-        # two backward-stable solves agree to ~1e5 eps relative)
-        b = rng.normal(size=(len(A), n))
-        x = np.stack(lu.solve(list(b.T)), axis=1)[mine]
-        ref = np.linalg.solve(A[mine], b[mine][..., None])[..., 0]
-        scale = np.abs(ref).max(axis=1, keepdims=True)
-        assert np.all(np.abs(x - ref) <= 1e-10 * scale)
-        ratio = np.empty(len(A))
-        for k, a in enumerate(A):
-            lu, _, _, info = gesv(a, np.ones(n))
-            ratio[k] = abs(lu[-1, -1]) / abs(lu[0, 0]) if info == 0 else 0.0
-        # the pivots of two LU evaluations differ by rounding: a ratio within 1e-9 of the
-        # threshold may fall either way (none in practice)
-        clear = np.abs(ratio / tj._DAMP_BELOW - 1) > 1e-9
-        np.testing.assert_array_equal(mine[clear], (ratio > tj._DAMP_BELOW)[clear])
-        assert (~mine).sum() > 100 if n > 1 else True
-
-
-# --- dense output ---------------------------------------------------------------------------
 
 
 def test_step_rule():
@@ -228,16 +189,17 @@ def test_batched_rates_equal_per_sample_rates(arm, q0, dense, monkeypatch):
 
 
 def test_samples_failing_the_lu_test_take_the_per_sample_path(arm, dense, q0, monkeypatch):
-    # a random half declared ill-conditioned: those go through the per-sample solver, which
-    # finds them well conditioned (the path is) and gives the same numbers
+    # a random half declared ill-conditioned by the batch path: those go through the
+    # per-sample solver, which finds them well conditioned (the path is) and gives the same
+    # numbers
     rng = np.random.default_rng(15)
-    keep = tj._well_conditioned
+    batch = tj._rates_batch
 
-    def half(lu):
-        good = keep(lu)
+    def half(*args):
+        good = batch(*args)
         return good & (rng.random(len(good)) < 0.5)
 
-    monkeypatch.setattr(tj, "_well_conditioned", half)
+    monkeypatch.setattr(tj, "_rates_batch", half)
     _check_same(track(arm, BENCH, q0=q0), dense)
 
 
@@ -310,14 +272,32 @@ def test_step_rule_keeps_other_circles_at_the_default_level(arm, period, rate):
 def test_warm_started_newton_finds_the_closed_form_ik(arm):
     # the reachability check's fast path: from the previous point's solution, Gauss-Newton
     # lands on the same branch as the closed form, inside the limits; a point outside the
-    # reach gives None (the caller then runs the bounded least squares)
+    # reach does not converge (the caller then runs the bounded least squares)
     c = Circle()
     x = c.reference(np.arange(24) * c.period / 24)[0]
-    bounds = tj._limits(arm)[2]
     q = ik_closed_form(x[0])[0]
     for k in range(1, 24):
-        dist, q = tj._newton(arm, x[k], q, [0, 1, 2], bounds)
-        assert dist < 1e-12
+        sol = solve_position(arm, x[k], q, iterations=8)
+        assert sol.converged and sol.distance < 1e-12
+        q = sol.q
         # acos of the closed form near the stretched elbow: ~1e-15 rad; 1e-10 as above
         np.testing.assert_allclose(q, ik_closed_form(x[k])[0], rtol=0, atol=1e-10)
-    assert tj._newton(arm, np.array([3.0, 0.0, 0.0]), q, [0, 1, 2], bounds) is None
+    assert not solve_position(arm, np.array([3.0, 0.0, 0.0]), q, iterations=8).converged
+
+
+def test_batched_newton_equals_the_closed_form_within_the_limits(arm):
+    # a batch of targets from the closed form's configurations, started 0.2 rad away: every
+    # one converges to its own configuration (the branch inside the limits), and the single
+    # configuration call (Pinocchio's kinematics) agrees with the batch (numpy's)
+    rng = np.random.default_rng(16)
+    q_true = rng.uniform(arm.lower + 0.3, arm.upper - 0.3, size=(500, 3))
+    x = fk_eq21(q_true)
+    start = np.clip(q_true + rng.uniform(-0.2, 0.2, size=q_true.shape), arm.lower, arm.upper)
+    sol = solve_position(arm, x, start, tol=1e-12)
+    ok = sol.converged
+    assert ok.mean() > 0.95
+    assert (sol.q >= arm.lower).all() and (sol.q <= arm.upper).all()
+    # Newton's fixed point is the closed form's to the conditioning of J times rounding
+    np.testing.assert_allclose(sol.q[ok], q_true[ok], rtol=0, atol=1e-9)
+    one = solve_position(arm, x[0], start[0], tol=1e-12)
+    np.testing.assert_allclose(one.q, sol.q[0], rtol=0, atol=1e-9)
