@@ -25,17 +25,17 @@ from hydromanip import (
     load_robot,
 )
 from hydromanip.cli import main, run_circle_main
+from hydromanip.studies.correlation import spearman
 from hydromanip.studies.optimize import (
     MEASURE_NAMES,
     Box,
     Evaluator,
     SearchSettings,
     optimize_placement,
-    spearman,
     tilted_normal,
     write_outputs,
 )
-from hydromanip.studies.summary import _per_lap, summarise
+from hydromanip.studies.summary import per_lap, summarise
 
 RATE, LAPS = 25.0, 1  # the coarse settings of the searches below (100 samples per lap)
 #: A box at the corner of the feasible region where the energy optimum lies (the default search
@@ -59,7 +59,7 @@ def search(arm):
 
 
 def _energy(result) -> float:
-    return _per_lap(result.columns()["P_pump"], result)
+    return per_lap(result.columns()["P_pump"], result)
 
 
 def test_optimiser_at_least_as_good_as_a_dense_grid_and_feasible(arm, search):

@@ -660,3 +660,16 @@ def format_table(analysis: dict) -> str:
     t2_keys += ("agrees_linear", "agrees_nonlinear")
     t2 = [(r["measure"], *(_fmt(r[k]) for k in t2_keys)) for r in analysis["table2"]]
     return "\n".join([*_grid([head, *body]), "", *_grid([t2_head, *t2])]) + "\n"
+
+
+def spearman(x, y) -> float | None:
+    """Spearman's rank correlation of ``x`` and ``y`` (scipy.stats.spearmanr) over their finite
+    pairs; None with fewer than 3 pairs or where either is constant (no ranks to compare)."""
+    import scipy.stats
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if x.size < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return None
+    return float(np.clip(scipy.stats.spearmanr(x, y).statistic, -1.0, 1.0))

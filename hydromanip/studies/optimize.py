@@ -39,6 +39,9 @@ from hydromanip.errors import ConfigError, HydromanipError
 from hydromanip.io.output import json_safe
 from hydromanip.model.arm import Arm
 from hydromanip.physics.trajectory import Circle, Task
+from hydromanip.studies.correlation import spearman
+from hydromanip.studies.sampling import configurations
+from hydromanip.studies.summary import per_lap
 
 #: Ellipsoid prefixes and measures whose lap means are recorded per candidate.
 PREFIXES = ("mve", "mfe", "mpe", "mpe_nl")
@@ -140,13 +143,6 @@ class Box:
         return {"lower_m": list(self.lower), "upper_m": list(self.upper), "source": self.source}
 
 
-def _configurations(arm: Arm, samples: int, seed: int) -> np.ndarray:
-    """Seeded uniform configurations inside the joint limits (+-pi where a joint has none)."""
-    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi)
-    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi)
-    return np.random.default_rng(seed).uniform(lo, hi, size=(samples, len(lo)))
-
-
 def circle_extent(circle: Circle) -> np.ndarray:
     """Half-extent of the circle along x, y, z [m]: r sqrt(e1_k^2 + e2_k^2)."""
     e1, e2 = circle.basis()
@@ -156,11 +152,12 @@ def circle_extent(circle: Circle) -> np.ndarray:
 def workspace_box(
     arm: Arm, template: Circle, task: Task | None = None, samples: int = 20000, seed: int = 0
 ) -> Box:
-    """The box of centres from the arm's reach: seeded random configurations inside the joint
-    limits whose cylinder lengths fit their strokes give end-effector positions; their bounding
-    box, shrunk on each side by half the circle's extent along that axis (only half: the
-    samples' box is a little smaller than the true one, and a box face must not cut off the
-    optimum; :func:`optimize_placement` reports an optimum on a face).
+    """The box of centres from the arm's reach: seeded configurations inside the joint limits
+    (:func:`hydromanip.studies.sampling.configurations`) whose cylinder lengths fit their
+    strokes give end-effector positions; their bounding box, shrunk on each side by half the
+    circle's extent along that axis (only half: the samples' box is a little smaller than the
+    true one, and a box face must not cut off the optimum; :func:`optimize_placement` reports an
+    optimum on a face).
 
     Raises:
         ConfigError: If the circle does not fit in that box.
@@ -168,7 +165,7 @@ def workspace_box(
     from hydromanip.physics.kinematics import evaluate
 
     task = task or Task()
-    kin = evaluate(arm, _configurations(arm, samples, seed), task.rows)
+    kin = evaluate(arm, configurations(arm, samples, seed), task.rows)
     cyl = arm.is_cylinder
     L, closed = kin.L[:, cyl], arm.closed_length[cyl]
     fits = ((closed <= L) & (closed + arm.stroke[cyl] >= L)).all(axis=1)
@@ -267,9 +264,7 @@ def normalised_margins(arm: Arm, report: dict) -> np.ndarray:
 
 def pump_energy_per_lap(result) -> float:
     """Pump energy per lap [J] of a run, exactly as ``summarise`` computes it."""
-    from hydromanip.studies.summary import _per_lap
-
-    return _per_lap(result.hyd.P_pump.sum(axis=1), result)
+    return per_lap(result.hyd.P_pump.sum(axis=1), result)
 
 
 def lap_means(result) -> dict[str, float]:
@@ -444,19 +439,6 @@ def _evaluate_in_worker(job) -> Candidate:
 
 
 # --- statistics ---------------------------------------------------------------------------
-
-
-def spearman(x: Sequence[float], y: Sequence[float]) -> float | None:
-    """Spearman's rank correlation over the finite pairs; None if fewer than 3 or one is flat."""
-    import scipy.stats
-
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
-    if x.size < 3 or np.ptp(x) <= 1e-13 * np.abs(x).max() or np.ptp(y) == 0:
-        return None
-    rho = float(scipy.stats.spearmanr(x, y).statistic)
-    return float(np.clip(rho, -1.0, 1.0)) if math.isfinite(rho) else None
 
 
 def spearman_table(candidates: Sequence[Candidate]) -> dict[str, float | None]:

@@ -12,6 +12,7 @@ from hydromanip.model.arm import Arm
 from hydromanip.physics.kinematics import evaluate
 from hydromanip.physics.measures import ellipsoid_measures
 from hydromanip.physics.trajectory import Circle, Task
+from hydromanip.studies.sampling import configurations
 
 #: Default radius as a fraction of the arm's reach (the paper: 0.08 m on a 1.02 m arm).
 RADIUS_OF_REACH = 0.08
@@ -44,16 +45,10 @@ class Placement:
         }
 
 
-def _samples(arm: Arm, n: int, rng: np.random.Generator) -> np.ndarray:
-    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi)
-    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi)
-    return rng.uniform(lo, hi, size=(n, len(lo)))
-
-
 def _reach(arm: Arm, task: Task, samples: int, seed: int):
     """(reach [m], sampled end-effector positions, task Jacobians): the largest distance of the
-    end effector from the first joint over seeded random configurations."""
-    q = _samples(arm, samples, np.random.default_rng(seed))
+    end effector from the first joint over seeded configurations (:func:`configurations`)."""
+    q = configurations(arm, samples, seed)
     kin = evaluate(arm, q, task.rows)
     base = arm.model.jointPlacements[1].translation  # the first joint's origin
     return float(np.linalg.norm(kin.x - base, axis=1).max()), kin
@@ -76,19 +71,19 @@ def place_circle(
 ) -> Placement:
     """Find a reachable, feasible centre for a circle shaped like ``template``.
 
-    Seeded random configurations inside the joint limits give end-effector positions; those
-    with the best-conditioned Jacobian (highest MVE isotropy) are tried as centres, best first,
-    until one whose whole circle can be followed (and, if ``feasible`` is given, for which
-    ``feasible(circle)`` is true) is found.
+    Seeded configurations inside the joint limits (:func:`configurations`) give end-effector
+    positions; those with the best-conditioned Jacobian (highest MVE isotropy) are tried as
+    centres, best first, until one whose whole circle can be followed (and, if ``feasible`` is
+    given, for which ``feasible(circle)`` is true) is found.
 
     Args:
         arm: The arm.
         template: Radius, normal, period, laps and rate to keep (its centre is replaced).
         task: Task space (default position).
         radius: Radius [m]; default ``RADIUS_OF_REACH`` times the arm's reach.
-        samples: Random configurations drawn.
+        samples: Configurations sampled.
         candidates: Centres tried at most.
-        seed: Seed of the random configurations.
+        seed: Seed of the configurations.
         feasible: Optional predicate on a candidate circle (e.g. a full run's feasibility).
 
     Raises:

@@ -11,8 +11,9 @@ from hydromanip.studies.pipeline import ELLIPSOIDS, Result
 _MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
 
 
-def _per_lap(power: np.ndarray, result: Result) -> float:
-    """Energy per lap [J]: sum of power x dt over whole laps (exact for periodic signals)."""
+def per_lap(power: np.ndarray, result: Result) -> float:
+    """Energy per lap [J] of ``power`` [W] sampled along ``result``'s circle: the sum of power
+    x dt over its whole laps divided by their number (exact for periodic signals)."""
     return float(power.sum() / result.circle.rate / result.circle.laps)
 
 
@@ -56,12 +57,12 @@ def summarise(result: Result, config: dict) -> dict:
             "config": config,
             "samples": len(result.traj.t),
             "energy_per_lap_J": {
-                "mechanical": _per_lap(cols["P_mech"], result),
-                "mechanical_absolute": _per_lap(np.abs(hyd.P_mech).sum(axis=1), result),
-                "hydraulic": _per_lap(cols["P_hyd"], result),
-                "pump": _per_lap(cols["P_pump"], result),
-                "valve_loss": _per_lap(hyd.valve_loss.sum(axis=1), result),
-                "pump_per_actuator": [_per_lap(p, result) for p in hyd.P_pump.T],
+                "mechanical": per_lap(cols["P_mech"], result),
+                "mechanical_absolute": per_lap(np.abs(hyd.P_mech).sum(axis=1), result),
+                "hydraulic": per_lap(cols["P_hyd"], result),
+                "pump": per_lap(cols["P_pump"], result),
+                "valve_loss": per_lap(hyd.valve_loss.sum(axis=1), result),
+                "pump_per_actuator": [per_lap(p, result) for p in hyd.P_pump.T],
             },
             "peak_power_W": {
                 "mechanical": float(np.abs(cols["P_mech"]).max()),
