@@ -23,12 +23,21 @@ class HydromanipError(Exception):
     """Root of every error hydromanip raises on purpose.
 
     The message is one line that names the problem and what to do about it: any newline in it
-    is made a space here, so that the command line prints exactly one line.
+    is made a space here, so that the command line prints exactly one line. It speaks of
+    values and parameters, never of a front end's options: ``params`` names the parameters it
+    is about, so that the command line can add its own option names.
+
+    Attributes:
+        params: Names of the library parameters the message is about, e.g.
+            ``("center", "radius")``; () when it is about none.
     """
 
-    def __init__(self, *args):
+    params: tuple[str, ...] = ()
+
+    def __init__(self, *args, params: Iterable[str] = ()):
         if args and isinstance(args[0], str):
             args = (one_line(args[0]), *args[1:])
+        self.params = tuple(params)
         super().__init__(*args)
 
 

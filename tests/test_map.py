@@ -16,6 +16,7 @@ from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 from hydromanip.physics.hydraulics import hydraulics
 from hydromanip.physics.kinematics import evaluate
 from hydromanip.studies import workspace_map as wm
+from hydromanip.viz.map_plots import FIGURES
 
 #: The map stores float32: 2^-24 ~ 6e-8 relative, so 1e-6 is rounding only.
 F32 = 1e-6
@@ -135,7 +136,7 @@ def test_map_command_writes_npz_json_and_figures(tmp_path, capsys):
     assert info["grid"] == "joint" and info["configurations"] == 1000
     summary = json.loads((out / "map.json").read_text())
     assert summary["fields"]["pump_worst"]["min"] > 0
-    for name, _, _ in wm.FIGURES:
+    for name, _, _ in FIGURES:
         png = (out / f"map_{name}.png").read_bytes()
         assert png.startswith(b"\x89PNG")
     assert main(["map", "--grid", "xz", "--n", "900", "--out", str(out)]) == 0

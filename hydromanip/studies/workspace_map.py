@@ -6,10 +6,11 @@ Two grids:
 - ``joint``: a regular grid over the joint limits, about ``n`` configurations in all
   (``round(n ** (1 / nq))`` points per joint).
 - ``xz``: a Cartesian slice, the plane y = ``y`` [m] over the box that the arm reaches, about
-  ``n`` points; each is solved for a configuration within the joint limits by a batch
-  Newton iteration (seeded coarse-to-fine), and marked unreachable where none is found.
+  ``n`` points; each is solved for a configuration within the joint limits by the batched
+  Gauss-Newton of :mod:`hydromanip.physics.ik` (seeded coarse-to-fine), and marked unreachable
+  where none is found.
 
-At every configuration (DESIGN.md "Measures"; docs/map.md gives the definitions):
+At every configuration (docs/map.md gives the definitions):
 
 - ``mve_isotropy``, ``mve_yoshikawa``, ``mfe_yoshikawa``: of the task Jacobian J;
 - ``mpe_isotropy``, ``mpe_yoshikawa``: of the linear power map K_L = diag(p_s A_A) D
@@ -22,23 +23,25 @@ At every configuration (DESIGN.md "Measures"; docs/map.md gives the definitions)
 - ``stroke_ok``: every cylinder inside its stroke.
 
 Everything is computed in chunks (memory bounded by the outputs, stored as float32) with the
-batch kinematics of :mod:`hydromanip.physics.batch`.
+batch kinematics of :mod:`hydromanip.physics.batch`. Files: :mod:`hydromanip.io.map_files`;
+heatmaps: :mod:`hydromanip.viz.map_plots`; the command: :mod:`hydromanip.cli.map`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from hydromanip._chunks import chunks
 from hydromanip.errors import ConfigError
 from hydromanip.model.arm import Arm
-from hydromanip.physics.batch import add, as_array, mul, tune_malloc
-from hydromanip.physics.kinematics import chain_of, evaluate_chunk, task_rows
+from hydromanip.physics.batch import add, as_array, mul
+from hydromanip.physics.ik import solve_position
+from hydromanip.physics.kinematics import chain_of, evaluate, evaluate_chunk, task_rows
 from hydromanip.physics.measures import singular_values_and_det, unit_ball_volume
+from hydromanip.studies.sampling import configurations
 
 #: Configurations per chunk.
 CHUNK = 16384
@@ -227,7 +230,6 @@ def joint_map(
 ) -> WorkspaceMap:
     """The map over a regular grid of about ``n`` configurations within the joint limits."""
     rows = _check(arm, axes)
-    tune_malloc()
     chain = chain_of(arm)
     nq = arm.model.nq
     per = max(2, round(n ** (1 / nq)))
@@ -256,66 +258,11 @@ def joint_map(
     )
 
 
-def _ee_and_jacobian(chain, fid, joint, rows, q):
-    poses = chain.poses(q)
-    x = chain.frame_position(poses, fid)
-    cols = chain.point_jacobian(poses, joint, x)
-    n = q.shape[1]
-    X = np.stack([as_array(v, n) for v in x])
-    J = [[as_array(cols[c][r], n) if c in cols else np.zeros(n) for c in range(3)] for r in rows]
-    return X, J
-
-
-def _newton(arm, chain, rows, target, q, iters):
-    """Batch Newton on the end-effector position: q <- clip(q + J^-1 (target - x)).
-
-    Returns the final q (3, m) and the converged mask (error < IK_TOL, inside the limits).
-    """
-    fid = arm.robot.ee_id
-    joint = arm.model.frames[fid].parentJoint
-    lo, hi = arm.lower[:, None], arm.upper[:, None]
-    active = np.arange(q.shape[1])
-    done = np.zeros(q.shape[1], bool)
-    for _ in range(iters):
-        if not len(active):
-            break
-        qa = np.ascontiguousarray(q[:, active])
-        X, J = _ee_and_jacobian(chain, fid, joint, rows, qa)
-        e = target[:, active] - X[list(rows)]
-        err = np.sqrt((e * e).sum(axis=0))
-        conv = err < IK_TOL
-        done[active[conv]] = True
-        keep = ~conv
-        active, qa, e = active[keep], qa[:, keep], e[:, keep]
-        J = [[c[keep] for c in r] for r in J]
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            a = J
-            det = (
-                a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
-                - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
-                + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
-            )
-            # Cramer's rule for J dq = e
-            cols = [[a[r][c] for r in range(3)] for c in range(3)]
-            dq = []
-            for c in range(3):
-                m = [list(col) for col in cols]
-                m[c] = [e[0], e[1], e[2]]
-                d = (
-                    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-                    - m[1][0] * (m[0][1] * m[2][2] - m[0][2] * m[2][1])
-                    + m[2][0] * (m[0][1] * m[1][2] - m[0][2] * m[1][1])
-                )
-                dq.append(d / det)
-            dq = np.nan_to_num(np.stack(dq), nan=0.0, posinf=0.0, neginf=0.0)
-            # a step of at most 0.5 rad per joint keeps the iteration from jumping branches
-            dq = np.clip(dq, -0.5, 0.5)
-        q[:, active] = np.clip(qa + dq, lo, hi)
-    if len(active):
-        X, _ = _ee_and_jacobian(chain, fid, joint, rows, np.ascontiguousarray(q[:, active]))
-        e = target[:, active] - X[list(rows)]
-        done[active[np.sqrt((e * e).sum(axis=0)) < IK_TOL]] = True
-    return q, done
+def _solve(arm, target, q, iterations):
+    """Configurations (3, m) within the joint limits that put the end effector at ``target``
+    (3, m), from ``q`` (3, m), and the converged mask (distance < IK_TOL)."""
+    sol = solve_position(arm, target.T, q.T, iterations=iterations, tol=IK_TOL)
+    return sol.q.T, sol.converged
 
 
 def xz_map(
@@ -331,14 +278,10 @@ def xz_map(
     rows = _check(arm, axes)
     if rows != (0, 1, 2):
         raise ConfigError("the xz slice needs the position task xyz")
-    tune_malloc()
     chain = chain_of(arm)
-    fid = arm.robot.ee_id
-    joint = arm.model.frames[fid].parentJoint
-    rng = np.random.default_rng(0)
     # the reachable box, from a sample of the joint space
-    qs = rng.uniform(arm.lower, arm.upper, size=(200_000, 3)).T.copy()
-    X, _ = _ee_and_jacobian(chain, fid, joint, rows, qs)
+    qs = configurations(arm, 200_000, seed=0)
+    X = evaluate(arm, qs, rows).x.T
     pad = 0.02 * (X.max(axis=1) - X.min(axis=1))
     (x0, _, z0), (x1, _, z1) = X.min(axis=1) - pad, X.max(axis=1) + pad
     ratio = (x1 - x0) / (z1 - z0)
@@ -353,7 +296,7 @@ def xz_map(
     CX, CZ = np.meshgrid(gx, gz, indexing="ij")
     target_c = np.stack([CX.ravel(), np.full(CX.size, y), CZ.ravel()])
     _, near_idx = cKDTree(X.T).query(target_c.T)
-    qc, okc = _newton(arm, chain, rows, target_c, qs[:, near_idx].copy(), _NEWTON_COARSE)
+    qc, okc = _solve(arm, target_c, qs[near_idx].T, _NEWTON_COARSE)
     okc = okc.reshape(cx, cz)
     qc = qc.reshape(3, cx, cz)
     shape = (nx, nz)
@@ -383,7 +326,7 @@ def xz_map(
             pts = np.stack([xs[ix[corner]], zs[iz[corner]]], axis=1)
             _, nearest = tree.query(pts)
             target = np.stack([pts[:, 0], np.full(len(pts), y), pts[:, 1]])
-            q, ok = _newton(arm, chain, rows, target, qc_ok[:, nearest].copy(), _NEWTON_FINE)
+            q, ok = _solve(arm, target, qc_ok[:, nearest], _NEWTON_FINE)
             reachable[try_idx[ok]] = True
             bar.update(int((~ok).sum()))
             store["q"][:, try_idx[ok]] = q[:, ok]
@@ -426,163 +369,16 @@ def _finish(arm, grid, axes, shape, store, reachable, q, info) -> WorkspaceMap:
 def workspace_map(arm: Arm, grid: str = "joint", n: int = 10**6, **kwargs) -> WorkspaceMap:
     """:func:`joint_map` or :func:`xz_map` by name."""
     if not isinstance(n, int) or n < 4:
-        raise ConfigError(f"--n must be a whole number >= 4, got {n}")
+        raise ConfigError(f"n must be a whole number >= 4, got {n}", params=("n",))
+    near = kwargs.get("near", NEAR_SINGULAR)
+    if not (0 <= near <= 1):
+        raise ConfigError(f"near must be in [0, 1], got {near}", params=("near",))
     if grid == "joint":
         kwargs.pop("y", None)
         return joint_map(arm, n, **kwargs)
     if grid == "xz":
         return xz_map(arm, n, **kwargs)
     raise ConfigError(f"grid {grid!r} is not one of: joint, xz")
-
-
-# --- files ----------------------------------------------------------------------------------
-
-
-def write_npz(wmap: WorkspaceMap, path: str | Path) -> Path:
-    """All of the map in one .npz (atomic): fields, flags, reachable, axes, q, ee, info."""
-    import json
-
-    from hydromanip.io.output import atomic_path
-
-    arrays = {f"axis_{k}": v for k, v in wmap.axes.items()}
-    arrays |= dict(wmap.fields) | dict(wmap.flags)
-    arrays |= {"reachable": wmap.reachable, "ee": wmap.ee}
-    if wmap.q is not None:
-        arrays["q"] = wmap.q
-    arrays["info"] = np.array(json.dumps(wmap.info))
-    path = Path(path)
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-    return path
-
-
-def _slice2d(wmap: WorkspaceMap):
-    """(x values, y values, x label, y label, index into the grid) of the 2-D view: the xz
-    slice itself, or for a joint grid the last two joints with the others at mid-range."""
-    if wmap.grid == "xz":
-        return wmap.axes["x"], wmap.axes["z"], "x [m]", "z [m]", (slice(None), slice(None))
-    names = list(wmap.axes)
-    idx = (*(len(wmap.axes[k]) // 2 for k in names[:-2]), slice(None), slice(None))
-    a, b = names[-2], names[-1]
-    return (np.degrees(wmap.axes[a]), np.degrees(wmap.axes[b]), f"{a} [deg]", f"{b} [deg]", idx)
-
-
-#: Heatmaps written by :func:`write_figures`: field, title, colour scale ("log" or "linear").
-FIGURES = (
-    ("mve_isotropy", "MVE isotropy sigma_min / sigma_max of J", "linear"),
-    ("mpe_isotropy", "MPE isotropy of K_L", "linear"),
-    ("pump_worst", "pump power per unit EE speed, worst direction [W/(m/s)]", "log"),
-    ("pump_mean", "pump power per unit EE speed, mean over directions [W/(m/s)]", "log"),
-    ("mve_yoshikawa", "MVE volume (Yoshikawa) [m^3/rad^3]", "log"),
-)
-
-
-def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800) -> list[Path]:
-    """PNG heatmaps of :data:`FIGURES` with the near-singular region hatched and cylinder
-    stroke limits outlined (matplotlib Figure objects, Agg; no pyplot), in the order of
-    :data:`FIGURES`; drawn by :func:`hydromanip.viz.plots.draw_in_turns` (in two processes inside
-    a :class:`hydromanip.viz.plots.FigureWriter`)."""
-    from hydromanip.viz.plots import draw_in_turns
-
-    out_dir = Path(out_dir)
-    xa, ya, xl, yl, idx = _slice2d(wmap)
-    step = [max(1, math.ceil(len(v) / max_pixels)) for v in (xa, ya)]
-    xa, ya = xa[:: step[0]], ya[:: step[1]]
-    reach = wmap.reachable[idx][:: step[0], :: step[1]]
-    near = wmap.flags["near_singular"][idx][:: step[0], :: step[1]]
-    stroke = wmap.flags["stroke_ok"][idx][:: step[0], :: step[1]]
-    where = "" if wmap.grid == "xz" else ", other joints at mid-range"
-    specs = {name: (title, scale) for name, title, scale in FIGURES}
-
-    def heatmap(name: str) -> Path:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.colors import LogNorm
-        from matplotlib.figure import Figure
-
-        from hydromanip.io.output import atomic_path
-
-        title, scale = specs[name]
-        z = np.asarray(wmap.fields[name][idx][:: step[0], :: step[1]], float)
-        z = np.where(reach & np.isfinite(z), z, np.nan)
-        fig = Figure(figsize=(6.4, 5.0), dpi=100)
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        pos = z[np.isfinite(z) & (z > 0)]
-        norm = None
-        if scale == "log" and pos.size:
-            norm = LogNorm(vmin=max(pos.min(), np.percentile(pos, 1) / 10), vmax=pos.max())
-        mesh = ax.pcolormesh(
-            xa, ya, z.T, shading="nearest", norm=norm, cmap="viridis", rasterized=True
-        )
-        fig.colorbar(mesh, ax=ax)
-        if near.any():
-            ax.contourf(
-                xa, ya, near.T.astype(float), levels=[0.5, 1.5], colors="none", hatches=["xx"]
-            )
-            ax.contour(xa, ya, near.T.astype(float), levels=[0.5], colors="red", linewidths=0.8)
-        if (~stroke & reach).any() and stroke.any():
-            ax.contour(
-                xa,
-                ya,
-                stroke.T.astype(float),
-                levels=[0.5],
-                colors="white",
-                linewidths=1.0,
-                linestyles="dashed",
-            )
-        ax.set_xlabel(xl)
-        ax.set_ylabel(yl)
-        ax.set_title(
-            f"{title}\n(red, hatched: isotropy < {wmap.info['near_singular']}; "
-            f"white dashed: stroke limit{where})",
-            fontsize=8,
-        )
-        path = out_dir / f"map_{name}.png"
-        with atomic_path(path) as tmp:  # zlib level 1, as plots.py: faster, files ~10 % larger
-            fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
-        return path
-
-    done = draw_in_turns(list(specs), heatmap, out_dir)
-    return [done[name] for name in specs]
-
-
-def map_command(args) -> int:
-    """``hydromanip map``: compute, write ``map.npz`` and ``map_*.png`` into ``args.out``."""
-    import time
-
-    from hydromanip.cli import _load_arm
-    from hydromanip.io.output import check_writable, write_json
-    from hydromanip.viz.plots import FigureWriter
-
-    check_writable(args.out)
-    if not (0 <= args.near_singular <= 1):
-        raise ConfigError(f"--near-singular must be in [0, 1], got {args.near_singular}")
-    # Forked first: matplotlib imports there while the map is computed, and the heatmaps are
-    # drawn there (and in a second process forked then) while this process writes map.npz.
-    with FigureWriter(draw=write_figures) as drawing:
-        arm, _ = _load_arm(args)
-        t0 = time.perf_counter()
-        wmap = workspace_map(
-            arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
-        )
-        t1 = time.perf_counter()
-        out = Path(args.out)
-        with drawing.writing(wmap, out):
-            write_npz(wmap, out / "map.npz")
-        figures = drawing.written
-    t2 = time.perf_counter()
-    wmap.info["seconds"] = {"compute": round(t1 - t0, 3), "write": round(t2 - t1, 3)}
-    write_json(out / "map.json", summary(wmap))
-    if not args.quiet:
-        n = wmap.info["configurations"]
-        print(
-            f"{n} configurations ({' x '.join(map(str, wmap.shape))}, {wmap.grid} grid) in "
-            f"{t1 - t0:.2f} s ({n / (t1 - t0):,.0f} /s); files in {t2 - t1:.2f} s"
-        )
-        for line in format_summary(wmap):
-            print(line)
-        print(f"map written to {out}/ (map.npz, map.json, {len(figures)} figures)")
-    return 0
 
 
 def summary(wmap: WorkspaceMap) -> dict:

@@ -1,0 +1,205 @@
+"""What the commands share: the options of the arm, the circle, the task and the 3D view,
+loading the arm, the run configuration recorded in a summary, and the option that goes with
+a library parameter named in an error."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hydromanip.errors import HydromanipError
+
+DEFAULT_OUT = Path("results/circle")
+
+#: The command-line option of each library parameter an error may name (``HydromanipError.
+#: params``) where it is not the parameter's name with "-" for "_".
+_OPTION_OF = {
+    "near": "--near-singular",
+    "tilt_deg": "--tilt",
+    "port": "--viewer-port",
+    "zmq_url": "--zmq-url",
+}
+
+
+def option_hint(exc: HydromanipError) -> str:
+    """ " (options: --a, --b)" for the parameters ``exc`` names, or ""."""
+    names = [_OPTION_OF.get(p, "--" + p.replace("_", "-")) for p in exc.params]
+    return f" (options: {', '.join(names)})" if names else ""
+
+
+def xacro_args(pairs: list[str]) -> dict[str, str]:
+    """The --xacro-arg NAME=VALUE pairs as a dict."""
+    out = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise HydromanipError(f"--xacro-arg {pair!r}: expected NAME=VALUE")
+        name, value = pair.split("=", 1)
+        out[name] = value
+    return out
+
+
+def load_arm(args: argparse.Namespace):
+    """(arm, actuators config) from --robot, --xacro-arg, --ee, --actuators and --payload; the
+    actuators file defaults to NAME.toml beside the robot file (robot.default_actuators)."""
+    from hydromanip.model.actuators import ActuatorConfig, load_actuators
+    from hydromanip.model.arm import build_arm
+    from hydromanip.model.robot import default_actuators, load_robot
+
+    robot = load_robot(args.robot, getattr(args, "ee", None), xacro_args(args.xacro_arg))
+    path = args.actuators or default_actuators(args.robot)
+    config = load_actuators(path) if path else ActuatorConfig()
+    return build_arm(robot, config, payload=getattr(args, "payload", 0.0)), config
+
+
+def run_config(args: argparse.Namespace, arm, config, task, circle=None, **extra) -> dict:
+    """The run configuration a summary records: the arm, the circle (if given), the task and
+    ``extra``, in that order."""
+    robot = arm.robot
+    out = {"robot": robot.source, "actuators": config.source, "ee": robot.ee_frame}
+    if circle is not None:
+        out |= {
+            "center_m": list(circle.center),
+            "radius_m": circle.radius,
+            "normal": list(circle.normal),
+            "period_s": circle.period,
+            "laps": circle.laps,
+            "rate_Hz": circle.rate,
+        }
+    out |= {
+        "payload_kg": args.payload,
+        "power_pressure": args.power_pressure,
+        "task_axes": task.axes,
+        "length_scale_m": task.length_scale,
+    }
+    return out | extra
+
+
+def add_robot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--robot",
+        metavar="XACRO|URDF|NAME",
+        help="robot description: a .xacro or .urdf file, or an example-robot-data name "
+        "such as ur5 (default: the paper's 3-DOF hydraulic arm)",
+    )
+    p.add_argument(
+        "--xacro-arg",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="argument for a xacro file (repeatable)",
+    )
+
+
+def add_arm_options(p: argparse.ArgumentParser) -> None:
+    """The robot, its actuators file and end effector (run, map, optimize)."""
+    add_robot_options(p)
+    p.add_argument(
+        "--actuators",
+        metavar="TOML",
+        help="actuators, circuit and default circle file (default: NAME.toml beside a robot "
+        "file NAME.urdf or NAME.urdf.xacro, e.g. hydromanip/data/hydraulic_arm_3dof.toml for the "
+        "paper's "
+        "arm; with none, every joint gets a nominal rotary actuator)",
+    )
+    p.add_argument("--ee", metavar="FRAME", help="end-effector frame (default: the chain's tip)")
+
+
+def add_circle_options(p: argparse.ArgumentParser, center: bool = True) -> None:
+    """The circle: centre (unless it is searched), radius, plane, period, laps and rate."""
+    if center:
+        p.add_argument(
+            "--center",
+            nargs=3,
+            type=float,
+            metavar=("X", "Y", "Z"),
+            help="circle centre [m] (default: the actuators file's [task] center, 0.80 0 0 for the "
+            "paper's arm; without one, a reachable centre found in the arm's workspace)",
+        )
+    p.add_argument(
+        "--radius",
+        type=float,
+        help="circle radius [m] (default: the actuators file's [task] radius, 0.08 for the "
+        "paper's arm; without one, 8%% of the arm's reach)",
+    )
+    p.add_argument(
+        "--normal",
+        nargs=3,
+        type=float,
+        metavar=("NX", "NY", "NZ"),
+        default=(0.0, 0.0, 1.0),
+        help="normal of the circle's plane (default 0 0 1: a horizontal circle)",
+    )
+    p.add_argument("--period", type=float, default=4.0, help="time per lap [s] (default 4)")
+    p.add_argument("--laps", type=int, default=2, help="number of laps (default 2)")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=500.0,
+        help="sampling rate [Hz] (default 500, the paper's 2 ms)",
+    )
+
+
+def add_task_options(p: argparse.ArgumentParser) -> None:
+    """Task space, payload and the P_p variant of the power maps (run, optimize)."""
+    p.add_argument(
+        "--task-axes",
+        default="xyz",
+        metavar="AXES",
+        help="task-space axes from x y z rx ry rz (default xyz; e.g. xz for a planar arm in the "
+        "x-z plane, xyzrxryrz for full 6D with the orientation held)",
+    )
+    p.add_argument(
+        "--length-scale",
+        type=float,
+        default=1.0,
+        help="length [m] that scales angular task rows so 6D measures mix commensurate units "
+        "(default 1)",
+    )
+    p.add_argument(
+        "--payload", type=float, default=0.0, help="point mass at the end effector [kg] (default 0)"
+    )
+    p.add_argument(
+        "--power-pressure",
+        choices=("supply", "chamber"),
+        default="supply",
+        help="P_p of the power maps K_L and K: the supply pressure p_s [Pa] "
+        "(default; then K_L dq is the pump power) or the inlet chamber pressure",
+    )
+
+
+def add_viewer_options(p: argparse.ArgumentParser) -> None:
+    """Options of the 3D view (docs/viewer.md), shared by ``run`` and ``view``."""
+    p.add_argument(
+        "--viewer-port",
+        type=int,
+        metavar="PORT",
+        help="web port of the live Meshcat view (default: the first free port from 7000)",
+    )
+    p.add_argument(
+        "--zmq-url",
+        metavar="URL",
+        help="send the scene to a running Meshcat server (e.g. tcp://127.0.0.1:6000) instead "
+        "of starting one",
+    )
+    p.add_argument(
+        "--trail",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also draw N fainter ellipsoids of each kind at evenly spaced points of the last "
+        "lap (default 0)",
+    )
+    p.add_argument(
+        "--ellipsoid-scale",
+        type=float,
+        nargs=3,
+        metavar=("MVE", "MFE", "MPE"),
+        help="drawn length [m] per unit semi-axis of each ellipsoid: per m/s, per N, per m/s/W "
+        "(default: automatic, stated in the legend)",
+    )
+    p.add_argument(
+        "--wait",
+        action="store_true",
+        help="keep the live server up until Ctrl-C or SIGTERM even when not attached to a "
+        "terminal (by default it only stays up in a terminal)",
+    )

@@ -1,0 +1,71 @@
+"""``hydromanip map``: measures and pump power per unit end-effector speed over the workspace
+(docs/map.md)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from hydromanip.cli.common import add_arm_options, load_arm
+
+
+def add_options(p: argparse.ArgumentParser) -> None:
+    add_arm_options(p)
+    p.add_argument(
+        "--grid",
+        choices=("joint", "xz"),
+        default="joint",
+        help="a regular grid over the joint limits, or the Cartesian slice y = --y (default joint)",
+    )
+    p.add_argument("--n", type=int, default=10**6, help="configurations (default 1000000)")
+    p.add_argument("--y", type=float, default=0.0, help="plane of the xz slice [m] (default 0)")
+    p.add_argument(
+        "--near-singular",
+        type=float,
+        default=0.05,
+        help="MVE isotropy below which a configuration is marked near singular (default 0.05)",
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("results/map"), help="output directory (results/map)"
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def workspace_map(args: argparse.Namespace) -> int:
+    """Map the workspace: compute, write ``map.npz``, ``map.json`` and ``map_*.png`` into
+    ``args.out``; see docs/map.md."""
+    from hydromanip.io.map_files import write_npz, write_summary
+    from hydromanip.io.output import check_writable
+    from hydromanip.studies.workspace_map import format_summary
+    from hydromanip.studies.workspace_map import workspace_map as compute
+    from hydromanip.viz.map_plots import write_figures
+    from hydromanip.viz.plots import FigureWriter
+
+    check_writable(args.out)
+    # Forked first: matplotlib imports there while the map is computed, and the heatmaps are
+    # drawn there (and in a second process forked then) while this process writes map.npz.
+    with FigureWriter(draw=write_figures) as drawing:
+        arm, _ = load_arm(args)
+        t0 = time.perf_counter()
+        wmap = compute(
+            arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
+        )
+        t1 = time.perf_counter()
+        out = Path(args.out)
+        with drawing.writing(wmap, out):
+            write_npz(wmap, out / "map.npz")
+        figures = drawing.written
+    t2 = time.perf_counter()
+    wmap.info["seconds"] = {"compute": round(t1 - t0, 3), "write": round(t2 - t1, 3)}
+    write_summary(wmap, out / "map.json")
+    if not args.quiet:
+        n = wmap.info["configurations"]
+        print(
+            f"{n} configurations ({' x '.join(map(str, wmap.shape))}, {wmap.grid} grid) in "
+            f"{t1 - t0:.2f} s ({n / (t1 - t0):,.0f} /s); files in {t2 - t1:.2f} s"
+        )
+        for line in format_summary(wmap):
+            print(line)
+        print(f"map written to {out}/ (map.npz, map.json, {len(figures)} figures)")
+    return 0

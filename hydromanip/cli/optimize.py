@@ -1,0 +1,180 @@
+"""``hydromanip optimize``: where to put the circle, the placement of least pump energy per lap
+(docs/optimize.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hydromanip.cli.common import (
+    add_arm_options,
+    add_circle_options,
+    add_task_options,
+    load_arm,
+    run_config,
+)
+
+DEFAULT_OPTIMIZE_OUT = Path("results/optimize")
+
+
+def add_options(p: argparse.ArgumentParser) -> None:
+    """Options of ``optimize`` (docs/optimize.md): the arm and the task as for ``run`` (but no
+    centre: it is searched), then the search box and effort."""
+    add_arm_options(p)
+    add_circle_options(p, center=False)
+    add_task_options(p)
+    p.add_argument(
+        "--box",
+        nargs=6,
+        type=float,
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+        help="centres searched [m]; MIN = MAX holds that axis fixed (default: the box of "
+        "end-effector positions of sampled configurations whose cylinders fit their strokes)",
+    )
+    p.add_argument(
+        "--tilt",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="also search the tilt of the circle's plane, up to DEG about x and about y "
+        "(default 0: the plane keeps --normal)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small search (grid 6, popsize 4, maxiter 4, refine 16, index refine 6, search "
+        "rate 25 Hz) for a first look or a test; the options below override it",
+    )
+    p.add_argument(
+        "--grid",
+        type=int,
+        metavar="N",
+        help="points per axis of the (x, z) grid at y = 0 (default 10; 0: no grid)",
+    )
+    p.add_argument(
+        "--popsize",
+        type=int,
+        metavar="N",
+        help="differential evolution population per searched parameter (default 5)",
+    )
+    p.add_argument(
+        "--maxiter",
+        type=int,
+        metavar="N",
+        help="differential evolution generations (default 10; 0: no evolution)",
+    )
+    p.add_argument(
+        "--refine",
+        type=int,
+        metavar="N",
+        help="evaluations of the local refinement, COBYQA (default 40; 0: none)",
+    )
+    p.add_argument(
+        "--index-refine",
+        type=int,
+        metavar="N",
+        help="evaluations of the local refinement of each index optimum (default 10; 0: none)",
+    )
+    p.add_argument(
+        "--search-rate",
+        type=float,
+        metavar="HZ",
+        help="sampling rate of the search evaluations, one lap each [Hz] (default 50)",
+    )
+    p.add_argument(
+        "--margin",
+        type=float,
+        default=1e-3,
+        help="smallest margin a searched placement keeps, as a fraction of each joint range, "
+        "stroke and p_s - p_t (default 0.001)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="processes evaluating placements, forked (POSIX; the result does not depend on "
+        "it; default 2 on a machine with 2 or more cores, else 1)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OPTIMIZE_OUT,
+        help=f"output directory (default {DEFAULT_OPTIMIZE_OUT})",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def optimize(args: argparse.Namespace) -> int:
+    """Search the circle's placement for the least pump energy per lap; see docs/optimize.md."""
+    import os
+    from dataclasses import replace
+
+    from hydromanip.io.output import check_writable, result_set
+    from hydromanip.physics.trajectory import Circle, Task
+    from hydromanip.studies.optimize import (
+        QUICK,
+        Box,
+        SearchSettings,
+        format_report,
+        optimize_placement,
+        write_outputs,
+    )
+    from hydromanip.studies.placement import default_radius
+    from hydromanip.viz.optimize_plots import write_optimize_figures
+
+    # Bad numbers fail here, before the robot is loaded.
+    effort = ("grid", "popsize", "maxiter", "refine", "index_refine", "search_rate")
+    settings = replace(
+        QUICK if args.quick else SearchSettings(),
+        margin=args.margin,
+        tilt_deg=args.tilt,
+        seed=args.seed,
+        workers=args.workers if args.workers is not None else min(2, os.cpu_count() or 1),
+        **{k: getattr(args, k) for k in effort if getattr(args, k) is not None},
+    )
+    b = args.box
+    box = Box((b[0], b[2], b[4]), (b[1], b[3], b[5])) if b else None
+
+    def template(radius: float) -> Circle:
+        return Circle(
+            radius=radius,
+            normal=tuple(args.normal),
+            period=args.period,
+            laps=args.laps,
+            rate=args.rate,
+        )
+
+    if args.radius is not None:
+        template(args.radius)
+    task = Task(args.task_axes, args.length_scale)
+    check_writable(args.out)
+    arm, config = load_arm(args)
+    radius = args.radius if args.radius is not None else config.task_radius
+    if radius is None:
+        radius = default_radius(arm, task)
+    # The run_circle.py options that reproduce the arm of a finalist (the circle's are added).
+    cli_args = ["--robot", args.robot] if args.robot else []
+    for pair in args.xacro_arg:
+        cli_args += ["--xacro-arg", pair]
+    cli_args += ["--actuators", args.actuators] if args.actuators else []
+    cli_args += ["--ee", args.ee] if args.ee else []
+    cli_args += ["--task-axes", task.axes, "--length-scale", repr(task.length_scale)]
+    cli_args += ["--payload", repr(args.payload), "--power-pressure", args.power_pressure]
+    config = run_config(args, arm, config, task, cli_args=cli_args)
+    result = optimize_placement(
+        arm,
+        template(radius),
+        task,
+        args.power_pressure,
+        settings,
+        box,
+        config,
+        progress=not args.quiet,
+    )
+    with result_set(args.out) as stage:  # all files or none
+        summary = write_outputs(result, stage)
+        write_optimize_figures(result, stage / "figures")
+    if not args.quiet:
+        print(format_report(summary))
+        print(f"results written to {args.out}/")
+    return 0

@@ -1,0 +1,106 @@
+"""``hydromanip run`` (and ``scripts/run_circle.py``): analyse a circular end-effector path."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hydromanip.cli.common import (
+    DEFAULT_OUT,
+    add_arm_options,
+    add_circle_options,
+    add_task_options,
+    add_viewer_options,
+    load_arm,
+    run_config,
+)
+from hydromanip.cli.view import scene, show
+
+
+def add_options(p: argparse.ArgumentParser) -> None:
+    add_arm_options(p)
+    add_circle_options(p)
+    add_task_options(p)
+    p.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})"
+    )
+    p.add_argument(
+        "--no-viewer",
+        action="store_true",
+        help="do not start the Meshcat viewer (files, ellipsoids.html included, are still "
+        "written; Meshcat is never loaded)",
+    )
+    add_viewer_options(p)
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="make a violated joint limit, stroke or pressure bound an error (exit 2, nothing "
+        "written) instead of a warning",
+    )
+
+
+def analyse(args: argparse.Namespace):
+    """The ``run`` analysis of the options: (result, summary)."""
+    from dataclasses import replace
+
+    arm, config = load_arm(args)
+    from hydromanip.physics.trajectory import Circle, Task
+    from hydromanip.studies.checks import check_result
+    from hydromanip.studies.pipeline import analyse_circle
+    from hydromanip.studies.placement import default_radius, place_circle
+    from hydromanip.studies.summary import summarise
+
+    task = Task(args.task_axes, args.length_scale)
+    center = tuple(args.center) if args.center else config.task_center
+    radius = args.radius if args.radius is not None else config.task_radius
+    circle = Circle(
+        center=center or Circle.center,
+        radius=radius if radius is not None else Circle.radius,
+        normal=tuple(args.normal),
+        period=args.period,
+        laps=args.laps,
+        rate=args.rate,
+    )
+    placement = None
+    if center is None:
+        placement = place_circle(arm, circle, task, radius=radius)
+        circle = placement.circle
+        if not args.quiet:
+            c = ", ".join(f"{v:.3f}" for v in circle.center)
+            print(f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
+    elif radius is None:
+        circle = replace(circle, radius=default_radius(arm, task))
+    result = analyse_circle(arm, circle, args.power_pressure, task)
+    check_result(result, strict=args.strict)
+    placed = placement.as_dict() if placement else None
+    return result, summarise(result, run_config(args, arm, config, task, circle, placement=placed))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
+    MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
+    ellipsoids.html); see README.md."""
+    from hydromanip.io.output import check_writable, result_set, write_json, write_timeseries
+    from hydromanip.viz.plots import FigureWriter
+
+    check_writable(args.out)  # fail before the long computation, creating nothing
+    out: Path = args.out
+    # Forked before the analysis imports Pinocchio and scipy: matplotlib loads there meanwhile,
+    # and the figures are drawn there while this process writes the other files.
+    with FigureWriter() as figures:
+        result, summary = analyse(args)
+        columns, table2 = result.columns(), summary["analysis"]["table2"]
+        with (
+            result_set(out) as stage,  # all files or none: earlier results survive any failure
+            figures.writing(columns, stage / "figures", table2=table2),
+        ):
+            write_timeseries(stage / "timeseries.csv", columns)
+            write_json(stage / "summary.json", summary)
+            built = scene(args, stage, result)
+    if not args.quiet:
+        from hydromanip.studies.summary import format_summary
+
+        print(format_summary(summary))
+        print(f"results written to {out}/")
+    return show(args, out, built)

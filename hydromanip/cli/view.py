@@ -1,0 +1,59 @@
+"""``hydromanip view``: show an earlier run's scene live again; and the scene and live view
+that ``run`` shares."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hydromanip.cli.common import DEFAULT_OUT, add_viewer_options
+
+
+def scene(args: argparse.Namespace, out: Path, result=None):
+    """The 3D scene of ``result`` (then also saved as scene.npz and ellipsoids.html in
+    ``out``), or of the run saved in ``out``; the viewer is not imported here."""
+    from hydromanip.viz.scene import HTML_FILE, SceneData, build_scene, write_html
+
+    data = SceneData.from_result(result) if result is not None else SceneData.load(out)
+    names = ("MVE", "MFE", "MPE")
+    scales = dict(zip(names, args.ellipsoid_scale, strict=True)) if args.ellipsoid_scale else None
+    built = build_scene(data, trail=args.trail, scales=scales)
+    if result is not None:
+        data.save(out)
+        write_html(out / HTML_FILE, built)
+    return built
+
+
+def show(args: argparse.Namespace, out: Path, built) -> int:
+    """The live view of the scene ``built``, unless --no-viewer (only here is the viewer
+    imported)."""
+    if getattr(args, "no_viewer", False):
+        return 0
+    from hydromanip.viz.scene import HTML_FILE
+    from hydromanip.viz.viewer import show as show_live
+
+    return show_live(
+        built,
+        port=args.viewer_port,
+        zmq_url=args.zmq_url,
+        wait=True if args.wait else None,
+        html=out / HTML_FILE if (out / HTML_FILE).is_file() else None,
+        echo=(lambda line: None) if args.quiet else print,
+    )
+
+
+def add_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "dir",
+        type=Path,
+        nargs="?",
+        default=DEFAULT_OUT,
+        help=f"a run's --out (default {DEFAULT_OUT})",
+    )
+    add_viewer_options(p)
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def view(args: argparse.Namespace) -> int:
+    """Show an earlier run's scene live again (from DIR/scene.npz), without recomputing."""
+    return show(args, args.dir, scene(args, args.dir))
