@@ -156,9 +156,9 @@ class FeasibilityError(HydromanipError):
         report: The feasibility report of the run (see ``hydromanip.physics.feasibility``), or {}.
     """
 
-    def __init__(self, message: str, report: dict | None = None):
+    def __init__(self, message: str, report: dict | None = None, params: Iterable[str] = ()):
         self.report = report or {}
-        super().__init__(one_line(message))
+        super().__init__(one_line(message), params=params)
 
 
 class OutputError(HydromanipError):

@@ -319,7 +319,7 @@ def test_massless_frames_and_point_masses_are_accepted(urdf_text):
 @pytest.mark.parametrize(
     ("case", "content", "fragments"),
     [
-        ("missing", None, ["does not exist", "check --robot"]),
+        ("missing", None, ["does not exist", "check the path (options: --robot)"]),
         ("empty", "", ["is empty", "give a URDF or xacro file"]),
         ("blank", "  \n\n", ["is empty"]),
         ("not XML", "this is not a robot\n", ["is not well-formed XML", "line 1, column 1"]),
@@ -576,7 +576,9 @@ def test_unknown_key_error_carries_the_suggestion():
 
 def test_missing_actuators_file_exits_2(tmp_path, earlier, capsys):
     code, err = cli(capsys, ["--actuators", str(tmp_path / "none.toml")], earlier)
-    assert_failed(code, err, PROG, "none.toml does not exist", "check --actuators")
+    assert_failed(
+        code, err, PROG, "none.toml does not exist", "check the path (options: --actuators)"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -620,7 +622,7 @@ def test_bad_path_or_option_exits_2(argv, fragments, earlier, capsys):
 def test_circle_outside_the_workspace_says_how_far(earlier, capsys):
     before = snapshot(earlier)
     code, err = cli(capsys, ["--center", "2.0", "0", "0", *QUICK], earlier)
-    line = assert_failed(code, err, PROG, "outside the workspace", "move --center or reduce")
+    line = assert_failed(code, err, PROG, "outside the workspace", "(options: --center, --radius)")
     distance = float(re.search(r"is (\d+\.\d+) m outside", line)[1])
     assert distance == pytest.approx(2.08 - (0.133 + 0.549 + 0.342), abs=0.01)
     assert_untouched(earlier, before)
@@ -778,7 +780,9 @@ def test_violated_limit_with_strict_exits_2(case, urdf_text, tmp_path, earlier, 
     make_argv, fragment, _ = INFEASIBLE[case]
     before = snapshot(earlier)
     code, err = cli(capsys, [*make_argv(urdf_text, tmp_path), *QUICK, "--strict"], earlier)
-    assert_failed(code, err, PROG, "the path is infeasible at", fragment, "(--strict)")
+    assert_failed(
+        code, err, PROG, "the path is infeasible at", fragment, "error (options: --strict)"
+    )
     assert_untouched(earlier, before)
 
 
@@ -983,10 +987,11 @@ def _normal(text: str) -> str:
     return " ".join(text.replace("`", "").replace("\\|", "|").split())
 
 
-def _message_fragments() -> dict[str, str]:
+def _message_fragments(full: bool = False) -> dict[str, str]:
     """fragment -> file:line, for every message hydromanip raises: the longest literal part of
     the first argument of each ``raise ...Error(...)`` and of each ``check.fail(...)`` problem
-    in validate.py."""
+    in validate.py (with ``full``, all its literal parts joined, and the path from the
+    package)."""
     out = {}
     for path in sorted((REPO / "hydromanip").rglob("*.py")):
         tree = ast.parse(path.read_text())
@@ -1006,6 +1011,10 @@ def _message_fragments() -> dict[str, str]:
             elif isinstance(arg, ast.JoinedStr):
                 parts = [v.value for v in arg.values if isinstance(v, ast.Constant)]
             else:
+                continue
+            if full:
+                where = path.relative_to(REPO).as_posix()
+                out[" ".join(parts)] = f"{where}:{node.lineno}"
                 continue
             best = max((_normal(p).strip(" :;,.'\"()") for p in parts), key=len, default="")
             if len(best) >= 8:
@@ -1033,3 +1042,31 @@ def test_docs_list_every_message():
     assert not missing, "docs/errors.md lacks these messages:\n" + "\n".join(
         f"  {where}: {fragment}" for fragment, where in sorted(missing.items(), key=lambda x: x[1])
     )
+
+
+#: Modules whose messages still name the --out option (the output layer's own change).
+_OPTION_NAMES_PENDING = {"output.py", "plots.py"}
+
+
+def test_library_messages_name_no_command_line_option():
+    """Library messages speak of values and parameters; the command line adds its options
+    (from ``HydromanipError.params``), so no message outside hydromanip/cli names one."""
+    named = {
+        fragment: where
+        for fragment, where in _message_fragments(full=True).items()
+        if re.search(r"--[a-z]", fragment)
+        and "/cli/" not in where
+        and where.split("/")[-1].split(":")[0] not in _OPTION_NAMES_PENDING
+    }
+    assert not named, named
+
+
+def test_cli_adds_the_options_of_the_parameters_an_error_names(tmp_path, capsys):
+    from hydromanip.physics.trajectory import Circle
+
+    with pytest.raises(ConfigError) as exc:
+        Circle(rate=0.5)
+    assert exc.value.params == ("rate",) and "--" not in str(exc.value)
+    code = run_circle_main(["--rate", "0.5", "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.rstrip().endswith("raise the rate (options: --rate)"), err

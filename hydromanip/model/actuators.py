@@ -313,7 +313,9 @@ def load_actuators(path: str | Path) -> ActuatorConfig:
     try:
         text = path.read_text()
     except FileNotFoundError as exc:
-        raise ConfigError(f"actuators file {path} does not exist; check --actuators") from exc
+        raise ConfigError(
+            f"actuators file {path} does not exist; check the path", params=("actuators",)
+        ) from exc
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"cannot read actuators file {path}: {exc}") from exc
     return parse_actuators(text, source=str(path))

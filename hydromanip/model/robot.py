@@ -139,7 +139,10 @@ def _tip_frame(model: pin.Model) -> str:
     kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
     tips = [f.name for f in model.frames if f.parentJoint == last and f.type in kinds]
     if not tips:
-        raise RobotError("the model has no body frame on its last joint; pass --ee FRAME")
+        raise RobotError(
+            "the model has no body frame on its last joint; name the end-effector frame",
+            params=("ee",),
+        )
     return tips[-1]
 
 
@@ -225,7 +228,9 @@ def _read_robot_file(path: Path) -> str:
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise RobotError(f"cannot read robot file {path}: {exc.strerror}; check --robot") from exc
+        raise RobotError(
+            f"cannot read robot file {path}: {exc.strerror}; check the path", params=("robot",)
+        ) from exc
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -263,7 +268,7 @@ def load_robot(
         if path.is_dir():
             raise RobotError(f"robot file {path} is a directory; give a .urdf or .xacro file")
         if not path.is_file():
-            raise RobotError(f"robot file {path} does not exist; check --robot")
+            raise RobotError(f"robot file {path} does not exist; check the path", params=("robot",))
         content = _read_robot_file(path)
         if not content.strip():
             raise URDFError(

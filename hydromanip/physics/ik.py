@@ -70,11 +70,13 @@ def _step(J: np.ndarray, e: np.ndarray, max_step: float) -> np.ndarray:
     """The minimum-norm Gauss-Newton step J^+ e of each sample, each joint's within
     +-``max_step``."""
     rhs = e[..., None]
-    try:
-        if J.shape[1] != J.shape[2]:
-            raise np.linalg.LinAlgError("not square")
-        dq = np.linalg.solve(J, rhs)[..., 0]
-    except np.linalg.LinAlgError:  # redundant, or a J of the batch exactly singular
+    dq = None
+    if J.shape[1] == J.shape[2]:
+        try:
+            dq = np.linalg.solve(J, rhs)[..., 0]
+        except np.linalg.LinAlgError:  # a J of the batch is exactly singular
+            dq = None
+    if dq is None:  # redundant, or singular
         dq = (np.linalg.pinv(J) @ rhs)[..., 0]
     return np.clip(np.nan_to_num(dq), -max_step, max_step)
 

@@ -20,15 +20,17 @@ from hydromanip.physics.kinematics import _LWA, chain_of
 def _finite_vector(value, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3,):
-        raise ConfigError(f"{name}: expected shape (3,), got {arr.shape}")
+        raise ConfigError(f"{name}: expected shape (3,), got {arr.shape}", params=(name,))
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{name}: {arr.tolist()} is not finite; give finite numbers")
+        raise ConfigError(
+            f"{name}: {arr.tolist()} is not finite; give finite numbers", params=(name,)
+        )
     return arr
 
 
 def _positive(value: float, name: str, unit: str) -> None:
     if not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{name} must be a finite number > 0 {unit}, got {value}")
+        raise ConfigError(f"{name} must be a finite number > 0 {unit}, got {value}", params=(name,))
 
 
 @dataclass(frozen=True)
@@ -56,17 +58,21 @@ class Circle:
         n = _finite_vector(self.normal, "normal")
         if np.linalg.norm(n) == 0:
             raise ConfigError(
-                "normal must not be the zero vector; e.g. 0 0 1 for a horizontal circle"
+                "normal must not be the zero vector; e.g. 0 0 1 for a horizontal circle",
+                params=("normal",),
             )
         _positive(self.radius, "radius", "[m]")
         _positive(self.period, "period", "[s]")
         _positive(self.rate, "rate", "[Hz]")
         laps = self.laps
         if isinstance(laps, bool) or not math.isfinite(laps) or int(laps) != laps or laps < 1:
-            raise ConfigError(f"laps must be a whole number >= 1, got {self.laps}")
+            raise ConfigError(
+                f"laps must be a whole number >= 1, got {self.laps}", params=("laps",)
+            )
         if self.samples_per_lap < 4:
             raise ConfigError(
-                f"rate {self.rate} Hz gives < 4 samples per {self.period} s lap; raise --rate"
+                f"rate {self.rate} Hz gives < 4 samples per {self.period} s lap; raise the rate",
+                params=("rate",),
             )
 
     @property
@@ -118,7 +124,7 @@ class Task:
     def __post_init__(self):
         _positive(self.length_scale, "length_scale", "[m]")
         if len(set(self.rows)) != len(self.rows):
-            raise ConfigError(f"task axes {self.axes!r} repeat an axis")
+            raise ConfigError(f"task axes {self.axes!r} repeat an axis", params=("task_axes",))
 
     @property
     def rows(self) -> tuple[int, ...]:
@@ -311,7 +317,8 @@ def initial_configuration(
     where = "reachable within the joint limits" if limited else "the arm can reach"
     raise TrajectoryError(
         f"the path point {np.round(x, 4).tolist()} m is {dist:.4f} m outside the workspace "
-        f"{where}; move --center or reduce --radius"
+        f"{where}; move the centre or reduce the radius",
+        params=("center", "radius"),
     )
 
 
@@ -356,7 +363,8 @@ def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) 
                 f"the circle leaves the workspace: its point at t = "
                 f"{k * circle.period / points:.3f} s ({np.round(x[k], 4).tolist()} m) is "
                 f"{dist:.4f} m outside the workspace (the arm's reach, joint limits aside); "
-                "move --center or reduce --radius"
+                "move the centre or reduce the radius",
+                params=("center", "radius"),
             )
 
     dist, _, q_start = _farthest_miss(arm, x, rows, limited=True, stop=beyond_reach)
@@ -401,17 +409,22 @@ def _check_task(arm: Arm, circle: Circle, task: Task) -> None:
     if len(rows) > nv:
         raise TrajectoryError(
             f"the task has {len(rows)} axes ({task.axes}) but the arm has only {nv} joints: it "
-            "cannot follow a general path; choose fewer --task-axes (e.g. xz for a planar arm)"
+            "cannot follow a general path; choose fewer task axes (e.g. xz for a planar arm)",
+            params=("task_axes",),
         )
     pos = {r for r in rows if r < 3}
     if not pos:
-        raise ConfigError("the task needs at least one position axis (x, y or z) for the circle")
+        raise ConfigError(
+            "the task needs at least one position axis (x, y or z) for the circle",
+            params=("task_axes",),
+        )
     e1, e2 = circle.basis()
     for r in {0, 1, 2} - pos:
         if abs(e1[r]) > 1e-12 or abs(e2[r]) > 1e-12:
             raise ConfigError(
                 f"the circle moves along {'xyz'[r]}, which is not a task axis ({task.axes}); "
-                "tilt it with --normal or add the axis to --task-axes"
+                "tilt it with the normal or add the axis to the task axes",
+                params=("normal", "task_axes"),
             )
 
 
@@ -654,7 +667,8 @@ def track(
         raise TrajectoryError(
             f"the arm cannot follow the circle: tracking error {err[worst]:.3g} m at "
             f"t = {t[worst]:.3f} s (the path crosses a singularity or a joint limit); "
-            "move --center or reduce --radius"
+            "move the centre or reduce the radius",
+            params=("center", "radius"),
         )
     return JointTrajectory(
         t=t, q=Q, dq=dQ, ddq=ddQ, x_ref=x_ref, dx_ref=dx_ref, task=task, damped=damped

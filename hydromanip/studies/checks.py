@@ -82,6 +82,10 @@ def check_result(result, strict: bool = False) -> None:
         warnings.warn(message, SingularityWarning, stacklevel=2)
     message = feasibility_message(result)
     if message and strict:
-        raise FeasibilityError(f"{message} (--strict)", report=result.feasibility)
+        raise FeasibilityError(
+            f"{message}; strict mode makes this an error",
+            report=result.feasibility,
+            params=("strict",),
+        )
     if message:
         warnings.warn(f"{message}; --strict makes this an error", FeasibilityWarning, stacklevel=2)

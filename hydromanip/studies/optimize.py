@@ -94,18 +94,26 @@ class SearchSettings:
             low = 1 if name in ("popsize", "search_laps", "workers") else 0
             if isinstance(v, bool) or int(v) != v or v < low:
                 raise ConfigError(
-                    f"{name.replace('_', '-')} must be a whole number >= {low}, got {v}"
+                    f"{name} must be a whole number >= {low}, got {v}", params=(name,)
                 )
         if self.grid == 1:
-            raise ConfigError("grid must be 0 (no grid) or >= 2 points per axis, got 1")
+            raise ConfigError(
+                "grid must be 0 (no grid) or >= 2 points per axis, got 1", params=("grid",)
+            )
         if not math.isfinite(self.search_rate) or self.search_rate <= 0:
-            raise ConfigError(f"search-rate must be a number > 0 [Hz], got {self.search_rate}")
+            raise ConfigError(
+                f"search_rate must be a number > 0 [Hz], got {self.search_rate}",
+                params=("search_rate",),
+            )
         if not (math.isfinite(self.margin) and 0 <= self.margin < 0.5):
             raise ConfigError(
-                f"margin must be in [0, 0.5) (a fraction of each range), got {self.margin}"
+                f"margin must be in [0, 0.5) (a fraction of each range), got {self.margin}",
+                params=("margin",),
             )
         if not (math.isfinite(self.tilt_deg) and 0 <= self.tilt_deg < 90):
-            raise ConfigError(f"tilt must be in [0, 90) deg, got {self.tilt_deg}")
+            raise ConfigError(
+                f"tilt_deg must be in [0, 90) deg, got {self.tilt_deg}", params=("tilt_deg",)
+            )
 
 
 #: Settings small enough for a test or a first look (~10-20 s on the paper's arm).
@@ -123,14 +131,17 @@ class Box:
     def __post_init__(self):
         lo, hi = np.asarray(self.lower, float), np.asarray(self.upper, float)
         if lo.shape != (3,) or hi.shape != (3,):
-            raise ConfigError("box: expected XMIN XMAX YMIN YMAX ZMIN ZMAX (six numbers) [m]")
+            raise ConfigError(
+                "box: expected XMIN XMAX YMIN YMAX ZMIN ZMAX (six numbers) [m]", params=("box",)
+            )
         if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
-            raise ConfigError("box: the six bounds must be finite numbers [m]")
+            raise ConfigError("box: the six bounds must be finite numbers [m]", params=("box",))
         for k in range(3):
             if lo[k] > hi[k]:
                 raise ConfigError(
                     f"box is empty: {AXES[k]}min {lo[k]} > {AXES[k]}max {hi[k]}; give "
-                    "XMIN XMAX YMIN YMAX ZMIN ZMAX with each min <= max"
+                    "XMIN XMAX YMIN YMAX ZMIN ZMAX with each min <= max",
+                    params=("box",),
                 )
 
     @property
@@ -176,8 +187,9 @@ def workspace_box(
         k = int(np.argmax(lower - upper))
         raise ConfigError(
             f"a circle of radius {template.radius:.3g} m does not fit in the arm's workspace "
-            f"along {AXES[k]} ({x[:, k].min():.3f} to {x[:, k].max():.3f} m); reduce --radius "
-            "or give --box"
+            f"along {AXES[k]} ({x[:, k].min():.3f} to {x[:, k].max():.3f} m); reduce the radius "
+            "or give a box",
+            params=("radius", "box"),
         )
     # Round outwards to the millimetre so the box is readable and reproducible.
     lower, upper = np.floor(lower * 1e3) / 1e3, np.ceil(upper * 1e3) / 1e3
@@ -721,8 +733,9 @@ def optimize_placement(
         n_reach = sum(c.reachable for c in cands)
         raise HydromanipError(
             f"no feasible placement among {len(cands)} candidates ({n_reach} reachable, "
-            f"{sum(c.feasible for c in cands)} feasible); reduce --radius, widen --box, or raise "
-            "the search effort (--grid, --maxiter)"
+            f"{sum(c.feasible for c in cands)} feasible); reduce the radius, widen the box, or "
+            "raise the search effort (grid, maxiter)",
+            params=("radius", "box", "grid", "maxiter"),
         )
     t = time.perf_counter()
     config = dict(config or {})
@@ -754,7 +767,8 @@ def optimize_placement(
     if optimum is None:
         raise HydromanipError(
             "the best placements found are feasible at the search rate but not at the full "
-            "rate; raise --margin or --search-rate"
+            "rate; raise the margin or the search rate",
+            params=("margin", "search_rate"),
         )
     reach = [c for c in cands if c.reachable]
     feas = [c for c in cands if c.feasible]

@@ -111,5 +111,7 @@ def place_circle(
         return Placement(circle=circle, reach=reach, tried=tried, isotropy=float(iso[k]))
     raise TrajectoryError(
         f"no feasible placement found for a circle of radius {radius:.3g} m among {candidates} "
-        f"candidate centres{f' (last: {last})' if last else ''}; give --center, smaller --radius"
+        f"candidate centres{f' (last: {last})' if last else ''}; give a centre or a smaller "
+        "radius",
+        params=("center", "radius"),
     )

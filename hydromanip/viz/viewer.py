@@ -43,7 +43,9 @@ DEFAULT_WEB_PORT = 7000
 
 def _check_port(port: int | None) -> None:
     if port is not None and not (isinstance(port, int) and 0 < port < 65536):
-        raise ViewerError(f"--viewer-port must be a port number from 1 to 65535, got {port}")
+        raise ViewerError(
+            f"port must be a port number from 1 to 65535, got {port}", params=("port",)
+        )
 
 
 class MeshcatServer:
@@ -217,8 +219,9 @@ class MeshcatClient:
             if first:
                 raise ViewerError(
                     f"no Meshcat server answers at {self.zmq_url} within {timeout:g} s; start "
-                    "one (meshcat-server) and pass its zmq_url, or leave --zmq-url out to start "
-                    "one here"
+                    "one (meshcat-server) and pass its zmq_url, or leave zmq_url out to start "
+                    "one here",
+                    params=("zmq_url",),
                 )
             raise ViewerError(
                 f"the Meshcat server at {self.zmq_url} stopped answering (no reply within "
