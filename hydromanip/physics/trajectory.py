@@ -540,8 +540,9 @@ def track(
 
     Where the task is square and position only and the joints are batch-supported, x, J, dq,
     dJ dq (closed form, :func:`hydromanip.physics.batch.point_bias_acceleration`) and ddq of all
-    samples are evaluated at once; samples that fail the LU conditioning test, redundant
-    arms and orientation rows take the per-sample path, with dJ from Pinocchio.
+    samples are evaluated at once; samples where J is ill conditioned (sigma_min / sigma_max
+    < 1e-4), redundant arms and orientation rows take the per-sample path, with dJ from
+    Pinocchio.
 
     Args:
         arm: The arm.
