@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,7 +165,9 @@ class JointTrajectory:
     damped: np.ndarray | None = None
 
 
-#: Below this sigma_min / sigma_max of J the rate solve is damped least squares.
+#: Below this ratio of the last pivot of J's LU factorisation to the first (a cheap estimate of
+#: sigma_min / sigma_max: exact for a triangular J, within a few x otherwise) the rate solve
+#: switches from LU to damped least squares.
 _DAMP_BELOW = 1e-4
 #: Largest damping lambda of the damped least squares, relative to the largest singular value.
 _DAMPING = 1e-3
@@ -175,19 +178,22 @@ _POSTURE_GAIN = 5.0
 _WARMUP_LAPS, _PERIODIC_TOL = 30, 1e-10
 
 
-def _well_conditioned(s: np.ndarray) -> np.ndarray:
-    """Where the singular values ``s`` (..., k), largest first, give sigma_min / sigma_max at
-    or above _DAMP_BELOW: the rate solve is then the plain (pseudo-)inverse."""
-    return s[..., -1] >= _DAMP_BELOW * s[..., 0]
+def _well_conditioned(lu: np.ndarray) -> np.ndarray:
+    """Where the LU factors ``lu`` (..., n, n) of LAPACK getrf (partial pivoting) pass the rate
+    solver's test: the last pivot above _DAMP_BELOW times the first."""
+    return np.abs(lu[..., -1, -1]) > _DAMP_BELOW * np.abs(lu[..., 0, 0])
 
 
 class _RateSolver:
-    """dq from J dq = b by the SVD of J: the (pseudo-)inverse where J is well conditioned;
-    otherwise damped least squares (the damping grows as the smallest singular value falls,
-    Maciejewski & Klein) with, for a redundant arm, a posture term (I - J^+ J) k (q_mid - q)
-    in the null space."""
+    """dq from J dq = b: LU (LAPACK gesv) for a well-conditioned square J; otherwise damped
+    least squares (the damping grows as the smallest singular value falls, Maciejewski &
+    Klein) with, for a redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null
+    space."""
 
     def __init__(self, arm: Arm, redundant: bool):
+        from scipy.linalg.lapack import dgesv
+
+        self._gesv = dgesv
         finite, self.mid, _ = _limits(arm)
         self.finite = finite if redundant and arm.model.nq == arm.model.nv else None
         self.damped = False
@@ -201,12 +207,15 @@ class _RateSolver:
     def __call__(self, J: np.ndarray, b: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """Solve J dq = b; for m < n add the projection of ``z`` on the null space of J."""
         m, n = J.shape
+        if m == n:
+            lu, _, x, info = self._gesv(J, b)
+            if info == 0 and _well_conditioned(lu):
+                self.damped = False
+                return x
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
-        self.damped = not bool(_well_conditioned(s))
+        self.damped = bool(m == n or s[-1] < _DAMP_BELOW * max(s[0], 1e-300))
         lam2 = (_DAMPING * s[0]) ** 2 if self.damped else 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gain = np.where(s > 0, s / (s**2 + lam2), 0.0)
-        dq = Vt.T @ (gain * (U.T @ b))
+        dq = Vt.T @ ((s / (s**2 + lam2)) * (U.T @ b))
         if m < n and z is not None:
             dq += z - Vt.T @ (Vt @ z)
         return dq
@@ -476,12 +485,23 @@ def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate
 _CHUNK = 16384
 
 
+def _lu_factors(J: np.ndarray) -> np.ndarray:
+    """LU factors (m, n, n) of each J (m, n, n) by LAPACK getrf (scipy.linalg.lu_factor); an
+    exactly singular J gives a zero pivot, which the conditioning test rejects."""
+    from scipy.linalg import LinAlgWarning, lu_factor
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinAlgWarning)  # singular ones: rejected, not solved
+        return lu_factor(J, check_finite=False)[0]
+
+
 def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, ddQ, err):
     """The rate law and its derivative at all samples at once, for a square position task:
     dq = J^-1 (c - k x) (c = dx_ref + k x_ref), ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq),
-    x, J and dJ dq from :mod:`hydromanip.physics.batch`, the solves by numpy's batched LAPACK
-    gesv. Fills ``err`` everywhere and ``dQ``, ``ddQ`` where J is well conditioned (the rate
-    solver's test); returns that mask (the rest need the damped solve)."""
+    x, J and dJ dq from :mod:`hydromanip.physics.batch`, the conditioning test on LAPACK's LU
+    factors (the per-step solver's pivots), the solves by numpy's batched LAPACK gesv. Fills
+    ``err`` everywhere and ``dQ``, ``ddQ`` where J passes the test; returns that mask (the
+    rest need the damped solve)."""
     model, fid = arm.model, arm.robot.ee_id
     joint, nv = model.frames[fid].parentJoint, model.nv
     ok = np.zeros(len(Q), dtype=bool)
@@ -496,7 +516,7 @@ def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, 
                 J[:, i, c] = as_array(col[r], n)
         x = np.stack([as_array(xs[r], n) for r in rows], axis=1)
         err[sl] = np.linalg.norm(x - x_ref[sl], axis=1)
-        good = ok[sl] = _well_conditioned(np.linalg.svd(J, compute_uv=False))
+        good = ok[sl] = _well_conditioned(_lu_factors(J))
         Jg = J[good]
         dq = np.zeros((n, nv))
         dq[good] = np.linalg.solve(Jg, (c_ref[sl] - gain * x)[good][..., None])[..., 0]
@@ -540,9 +560,9 @@ def track(
 
     Where the task is square and position only and the joints are batch-supported, x, J, dq,
     dJ dq (closed form, :func:`hydromanip.physics.batch.point_bias_acceleration`) and ddq of all
-    samples are evaluated at once; samples where J is ill conditioned (sigma_min / sigma_max
-    < 1e-4), redundant arms and orientation rows take the per-sample path, with dJ from
-    Pinocchio.
+    samples are evaluated at once; samples that fail the LU conditioning test of
+    :class:`_RateSolver`, redundant arms and orientation rows take the per-sample path, with
+    dJ from Pinocchio.
 
     Args:
         arm: The arm.
