@@ -265,6 +265,43 @@ def _solve(arm, target, q, iterations):
     return sol.q.T, sol.converged
 
 
+def _reachable_box(arm: Arm, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(configurations (m, 3), their end-effector positions (3, m), and the (x0, z0, x1, z1)
+    [m] of the box they span in x and z, padded by 2 %), from a sample of the joint space."""
+    qs = configurations(arm, 200_000, seed=0)
+    X = evaluate(arm, qs, rows).x.T
+    pad = 0.02 * (X.max(axis=1) - X.min(axis=1))
+    (x0, _, z0), (x1, _, z1) = X.min(axis=1) - pad, X.max(axis=1) + pad
+    return qs, X, np.array([x0, z0, x1, z1])
+
+
+def _coarse_level(arm, qs, X, box, y: float, cx: int, cz: int):
+    """The coarse grid (cx, cz) of the slice solved from the nearest sampled configurations:
+    (CX, CZ positions [m], solved mask, configurations (3, cx, cz))."""
+    from scipy.spatial import cKDTree
+
+    x0, z0, x1, z1 = box
+    CX, CZ = np.meshgrid(np.linspace(x0, x1, cx), np.linspace(z0, z1, cz), indexing="ij")
+    target = np.stack([CX.ravel(), np.full(CX.size, y), CZ.ravel()])
+    _, nearest = cKDTree(X.T).query(target.T)
+    q, ok = _solve(arm, target, qs[nearest].T, _NEWTON_COARSE)
+    return CX, CZ, ok.reshape(cx, cz), q.reshape(3, cx, cz)
+
+
+def _has_solved_corner(ix, iz, okc, shape) -> np.ndarray:
+    """Where the coarse cell of fine point (ix, iz) has a solved corner."""
+    (nx, nz), (cx, cz) = shape, okc.shape
+    fx, fz = ix * (cx - 1) / max(nx - 1, 1), iz * (cz - 1) / max(nz - 1, 1)
+    corner = np.zeros(len(ix), bool)
+    for dx in (0, 1):
+        for dz in (0, 1):
+            corner |= okc[
+                np.minimum(np.floor(fx).astype(int) + dx, cx - 1),
+                np.minimum(np.floor(fz).astype(int) + dz, cz - 1),
+            ]
+    return corner
+
+
 def xz_map(
     arm: Arm,
     n: int = 10**6,
@@ -274,31 +311,21 @@ def xz_map(
     progress: bool = False,
 ) -> WorkspaceMap:
     """The map over the plane y = ``y`` [m]: about ``n`` points on a square-celled grid over the
-    box the arm reaches, each solved for a configuration within the joint limits."""
+    box the arm reaches, each solved for a configuration within the joint limits (seeded
+    coarse to fine: a coarse grid from the nearest sampled configurations, then each fine
+    point from the nearest solved coarse point)."""
+    from scipy.spatial import cKDTree
+
     rows = _check(arm, axes)
     if rows != (0, 1, 2):
         raise ConfigError("the xz slice needs the position task xyz")
     chain = chain_of(arm)
-    # the reachable box, from a sample of the joint space
-    qs = configurations(arm, 200_000, seed=0)
-    X = evaluate(arm, qs, rows).x.T
-    pad = 0.02 * (X.max(axis=1) - X.min(axis=1))
-    (x0, _, z0), (x1, _, z1) = X.min(axis=1) - pad, X.max(axis=1) + pad
-    ratio = (x1 - x0) / (z1 - z0)
-    nz = max(2, round(math.sqrt(n / ratio)))
+    qs, X, box = _reachable_box(arm, rows)
+    x0, z0, x1, z1 = box
+    nz = max(2, round(math.sqrt(n / ((x1 - x0) / (z1 - z0)))))
     nx = max(2, round(n / nz))
     xs, zs = np.linspace(x0, x1, nx), np.linspace(z0, z1, nz)
-    # coarse level: seeds from the nearest joint-space sample
-    from scipy.spatial import cKDTree
-
-    cx, cz = min(nx, 64), min(nz, 64)
-    gx, gz = np.linspace(x0, x1, cx), np.linspace(z0, z1, cz)
-    CX, CZ = np.meshgrid(gx, gz, indexing="ij")
-    target_c = np.stack([CX.ravel(), np.full(CX.size, y), CZ.ravel()])
-    _, near_idx = cKDTree(X.T).query(target_c.T)
-    qc, okc = _solve(arm, target_c, qs[near_idx].T, _NEWTON_COARSE)
-    okc = okc.reshape(cx, cz)
-    qc = qc.reshape(3, cx, cz)
+    CX, CZ, okc, qc = _coarse_level(arm, qs, X, box, y, min(nx, 64), min(nz, 64))
     shape = (nx, nz)
     size = nx * nz
     store = _new_store(size, 3, True)
@@ -310,15 +337,7 @@ def xz_map(
         for s in range(0, size, block):
             idx = np.arange(s, min(s + block, size))
             ix, iz = np.unravel_index(idx, shape)
-            # try points whose coarse cell has a reachable corner; seed from the nearest one
-            fx, fz = ix * (cx - 1) / max(nx - 1, 1), iz * (cz - 1) / max(nz - 1, 1)
-            corner = np.zeros(len(idx), bool)
-            for dx in (0, 1):
-                for dz in (0, 1):
-                    corner |= okc[
-                        np.minimum(np.floor(fx).astype(int) + dx, cx - 1),
-                        np.minimum(np.floor(fz).astype(int) + dz, cz - 1),
-                    ]
+            corner = _has_solved_corner(ix, iz, okc, shape)
             bar.update(int((~corner).sum()))
             try_idx = idx[corner]
             if tree is None or not len(try_idx):
