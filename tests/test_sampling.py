@@ -1,5 +1,5 @@
 """The configuration sampler shared by placement, optimize and the map: inside the joint box,
-seeded, and a Latin hypercube (one sample in each of n equal strata of every joint)."""
+seeded, and uniform over it."""
 
 from __future__ import annotations
 
@@ -19,15 +19,17 @@ def arm():
     return build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
 
 
-def test_samples_fill_every_stratum_of_every_joint_once(arm):
-    n = 997
-    q = configurations(arm, n, seed=3)
+def test_samples_are_uniform_inside_the_joint_box(arm):
+    from scipy.stats import kstest
+
+    q = configurations(arm, 4000, seed=3)
     lo, hi = joint_box(arm)
-    assert q.shape == (n, arm.model.nq)
+    assert q.shape == (4000, arm.model.nq)
     assert (q >= lo).all() and (q <= hi).all()
-    strata = np.floor((q - lo) / (hi - lo) * n).astype(int)
     for j in range(q.shape[1]):
-        np.testing.assert_array_equal(np.sort(strata[:, j]), np.arange(n))
+        # Kolmogorov-Smirnov against the uniform law on the joint's range (seeded: the same
+        # p-value on every machine; a sampler off by 5 % of the range gives p < 1e-6)
+        assert kstest((q[:, j] - lo[j]) / (hi[j] - lo[j]), "uniform").pvalue > 1e-3
 
 
 def test_samples_are_seeded(arm):

@@ -15,12 +15,13 @@ def joint_box(arm: Arm) -> tuple[np.ndarray, np.ndarray]:
 
 
 def configurations(arm: Arm, n: int, seed: int = 0) -> np.ndarray:
-    """``n`` configurations (n, nq) of a scrambled Latin hypercube over :func:`joint_box`
-    (scipy.stats.qmc, seeded): every joint's range is cut into n equal strata and each holds
-    exactly one sample, so extremes of the workspace (its reach, its bounding box) are found
-    with fewer samples than by independent uniform draws."""
-    from scipy.stats import qmc
+    """``n`` configurations (n, nq) drawn independently and uniformly over :func:`joint_box`
+    by numpy's seeded generator (``np.random.default_rng(seed)``).
 
+    Independent draws rather than a quasi-random design (scipy.stats.qmc): the users keep the
+    samples that pass a test (cylinders inside their strokes, a reachable point) and take the
+    extremes of those, where a Latin hypercube's strata give no guarantee (on the paper's arm
+    its box of stroke-fitting positions came out narrower at 20000 samples).
+    """
     lower, upper = joint_box(arm)
-    unit = qmc.LatinHypercube(d=len(lower), seed=seed).random(n)
-    return qmc.scale(unit, lower, upper)
+    return np.random.default_rng(seed).uniform(lower, upper, size=(n, len(lower)))
