@@ -315,7 +315,9 @@ def load_actuators(path: str | Path) -> ActuatorConfig:
     try:
         text = read_regular(path, TOML_FILE_CAP, "actuators file", fix, ConfigError).decode()
     except FileNotFoundError as exc:
-        raise ConfigError(f"actuators file {path} does not exist; check --actuators") from exc
+        raise ConfigError(
+            f"actuators file {path} does not exist; check the path", params=("actuators",)
+        ) from exc
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"cannot read actuators file {path}: {exc}") from exc
     return parse_actuators(text, source=str(path))

@@ -178,7 +178,10 @@ def _tip_frame(model: pin.Model) -> str:
     kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
     tips = [f.name for f in model.frames if f.parentJoint == last and f.type in kinds]
     if not tips:
-        raise RobotError("the model has no body frame on its last joint; pass --ee FRAME")
+        raise RobotError(
+            "the model has no body frame on its last joint; name the end-effector frame",
+            params=("ee",),
+        )
     return tips[-1]
 
 
@@ -266,9 +269,13 @@ def _read_robot_file(path: Path) -> str:
     try:
         data = read_regular(path, ROBOT_FILE_CAP, "robot file", fix, RobotError)
     except FileNotFoundError:
-        raise RobotError(f"robot file {path} does not exist; check --robot") from None
+        raise RobotError(
+            f"robot file {path} does not exist; check the path", params=("robot",)
+        ) from None
     except OSError as exc:
-        raise RobotError(f"cannot read robot file {path}: {exc.strerror}; check --robot") from exc
+        raise RobotError(
+            f"cannot read robot file {path}: {exc.strerror}; check the path", params=("robot",)
+        ) from exc
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

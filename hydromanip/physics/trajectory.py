@@ -4,31 +4,34 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from eigenpy import PartialPivLU
 
 from hydromanip._chunks import chunks
 from hydromanip.errors import ConfigError, TrajectoryError
 from hydromanip.model.arm import Arm
-from hydromanip.physics.batch import add, as_array, mul, point_bias_acceleration
-from hydromanip.physics.kinematics import chain_of
+from hydromanip.physics.batch import as_array, point_bias_acceleration
+from hydromanip.physics.ik import solve_position
+from hydromanip.physics.kinematics import _LWA, chain_of
 
 
 def _finite_vector(value, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3,):
-        raise ConfigError(f"{name}: expected shape (3,), got {arr.shape}")
+        raise ConfigError(f"{name}: expected shape (3,), got {arr.shape}", params=(name,))
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{name}: {arr.tolist()} is not finite; give finite numbers")
+        raise ConfigError(
+            f"{name}: {arr.tolist()} is not finite; give finite numbers", params=(name,)
+        )
     return arr
 
 
 def _positive(value: float, name: str, unit: str) -> None:
     if not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{name} must be a finite number > 0 {unit}, got {value}")
+        raise ConfigError(f"{name} must be a finite number > 0 {unit}, got {value}", params=(name,))
 
 
 @dataclass(frozen=True)
@@ -56,17 +59,21 @@ class Circle:
         n = _finite_vector(self.normal, "normal")
         if np.linalg.norm(n) == 0:
             raise ConfigError(
-                "normal must not be the zero vector; e.g. 0 0 1 for a horizontal circle"
+                "normal must not be the zero vector; e.g. 0 0 1 for a horizontal circle",
+                params=("normal",),
             )
         _positive(self.radius, "radius", "[m]")
         _positive(self.period, "period", "[s]")
         _positive(self.rate, "rate", "[Hz]")
         laps = self.laps
         if isinstance(laps, bool) or not math.isfinite(laps) or int(laps) != laps or laps < 1:
-            raise ConfigError(f"laps must be a whole number >= 1, got {self.laps}")
+            raise ConfigError(
+                f"laps must be a whole number >= 1, got {self.laps}", params=("laps",)
+            )
         if self.samples_per_lap < 4:
             raise ConfigError(
-                f"rate {self.rate} Hz gives < 4 samples per {self.period} s lap; raise --rate"
+                f"rate {self.rate} Hz gives < 4 samples per {self.period} s lap; raise the rate",
+                params=("rate",),
             )
 
     @property
@@ -118,7 +125,7 @@ class Task:
     def __post_init__(self):
         _positive(self.length_scale, "length_scale", "[m]")
         if len(set(self.rows)) != len(self.rows):
-            raise ConfigError(f"task axes {self.axes!r} repeat an axis")
+            raise ConfigError(f"task axes {self.axes!r} repeat an axis", params=("task_axes",))
 
     @property
     def rows(self) -> tuple[int, ...]:
@@ -158,8 +165,9 @@ class JointTrajectory:
     damped: np.ndarray | None = None
 
 
-#: Below this estimate of sigma_min / sigma_max of J the rate solve switches from LU to damped
-#: least squares.
+#: Below this ratio of the last pivot of J's LU factorisation to the first (a cheap estimate of
+#: sigma_min / sigma_max: exact for a triangular J, within a few x otherwise) the rate solve
+#: switches from LU to damped least squares.
 _DAMP_BELOW = 1e-4
 #: Largest damping lambda of the damped least squares, relative to the largest singular value.
 _DAMPING = 1e-3
@@ -170,12 +178,22 @@ _POSTURE_GAIN = 5.0
 _WARMUP_LAPS, _PERIODIC_TOL = 30, 1e-10
 
 
+def _well_conditioned(lu: np.ndarray) -> np.ndarray:
+    """Where the LU factors ``lu`` (..., n, n) of LAPACK getrf (partial pivoting) pass the rate
+    solver's test: the last pivot above _DAMP_BELOW times the first."""
+    return np.abs(lu[..., -1, -1]) > _DAMP_BELOW * np.abs(lu[..., 0, 0])
+
+
 class _RateSolver:
-    """dq from J dq = b: LU for a well-conditioned square J; otherwise damped least squares
-    (the damping grows as the smallest singular value falls, Maciejewski & Klein) with, for a
-    redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null space."""
+    """dq from J dq = b: LU (LAPACK gesv) for a well-conditioned square J; otherwise damped
+    least squares (the damping grows as the smallest singular value falls, Maciejewski &
+    Klein) with, for a redundant arm, a posture term (I - J^+ J) k (q_mid - q) in the null
+    space."""
 
     def __init__(self, arm: Arm, redundant: bool):
+        from scipy.linalg.lapack import dgesv
+
+        self._gesv = dgesv
         finite, self.mid, _ = _limits(arm)
         self.finite = finite if redundant and arm.model.nq == arm.model.nv else None
         self.damped = False
@@ -190,15 +208,10 @@ class _RateSolver:
         """Solve J dq = b; for m < n add the projection of ``z`` on the null space of J."""
         m, n = J.shape
         if m == n:
-            # Eigen's LU (eigenpy: Pinocchio's bindings), 2.2 us a call against LAPACK gesv's
-            # 0.8 us through scipy, whose import costs a run ~0.3 s (scipy 1.17's array API)
-            lu = PartialPivLU(J)
-            U = lu.matrixLU()
-            # The last pivot of partial-pivoting LU against the first: a cheap estimate of
-            # sigma_min / sigma_max (exact for triangular J, within a few x otherwise).
-            if abs(U.item(-1)) > _DAMP_BELOW * abs(U.item(0)):
+            lu, _, x, info = self._gesv(J, b)
+            if info == 0 and _well_conditioned(lu):
                 self.damped = False
-                return lu.solve(b)
+                return x
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
         self.damped = bool(m == n or s[-1] < _DAMP_BELOW * max(s[0], 1e-300))
         lam2 = (_DAMPING * s[0]) ** 2 if self.damped else 0.0
@@ -224,9 +237,6 @@ class _EndEffector:
         return oMf.translation, (oMf.rotation if rotation else None), J
 
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
 def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds):
     """Closest approach of the end effector to ``x`` within the joint limits: (distance [m], q)."""
     from scipy.optimize import least_squares  # ~0.1 s to import; most runs never need it
@@ -246,19 +256,15 @@ def _reach_error(arm: Arm, x: np.ndarray, q0: np.ndarray, pos: list[int], bounds
 
 
 def _newton(arm: Arm, x: np.ndarray, q: np.ndarray, pos: list[int], bounds, iterations=8):
-    """Gauss-Newton (minimum-norm steps) from a warm start ``q``: (distance [m], q) if it puts
-    the end effector within 1e-12 m of ``x`` inside ``bounds``, else None (the caller then
-    runs the bounded least squares). ~20x cheaper than least_squares from a nearby start."""
-    ee, target = _EndEffector(arm), np.asarray(x, float)[pos]
-    for _ in range(iterations):
-        xq, _, J6 = ee(q, rotation=False)
-        r = xq[pos] - target
-        dist = float(np.linalg.norm(r))
-        if dist < 1e-12:
-            inside = np.all(q >= bounds[0]) and np.all(q <= bounds[1])
-            return (dist, q) if inside else None
-        q = pin.integrate(arm.model, q, -np.linalg.lstsq(J6[pos], r, rcond=None)[0])
-    return None
+    """Gauss-Newton (:func:`hydromanip.physics.ik.solve_position`) from a warm start ``q``:
+    (distance [m], q) if it puts the end effector within 1e-12 m of ``x`` inside ``bounds``,
+    else None (the caller then runs the bounded least squares). ~20x cheaper than
+    least_squares from a nearby start."""
+    target = np.asarray(x, float)[pos]
+    sol = solve_position(
+        arm, target, q, pos, lower=bounds[0], upper=bounds[1], iterations=iterations
+    )
+    return (sol.distance, sol.q) if sol.converged else None
 
 
 def _limits(arm: Arm):
@@ -320,7 +326,8 @@ def initial_configuration(
     where = "reachable within the joint limits" if limited else "the arm can reach"
     raise TrajectoryError(
         f"the path point {np.round(x, 4).tolist()} m is {dist:.4f} m outside the workspace "
-        f"{where}; move --center or reduce --radius"
+        f"{where}; move the centre or reduce the radius",
+        params=("center", "radius"),
     )
 
 
@@ -365,7 +372,8 @@ def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) 
                 f"the circle leaves the workspace: its point at t = "
                 f"{k * circle.period / points:.3f} s ({np.round(x[k], 4).tolist()} m) is "
                 f"{dist:.4f} m outside the workspace (the arm's reach, joint limits aside); "
-                "move --center or reduce --radius"
+                "move the centre or reduce the radius",
+                params=("center", "radius"),
             )
 
     dist, _, q_start = _farthest_miss(arm, x, rows, limited=True, stop=beyond_reach)
@@ -410,17 +418,22 @@ def _check_task(arm: Arm, circle: Circle, task: Task) -> None:
     if len(rows) > nv:
         raise TrajectoryError(
             f"the task has {len(rows)} axes ({task.axes}) but the arm has only {nv} joints: it "
-            "cannot follow a general path; choose fewer --task-axes (e.g. xz for a planar arm)"
+            "cannot follow a general path; choose fewer task axes (e.g. xz for a planar arm)",
+            params=("task_axes",),
         )
     pos = {r for r in rows if r < 3}
     if not pos:
-        raise ConfigError("the task needs at least one position axis (x, y or z) for the circle")
+        raise ConfigError(
+            "the task needs at least one position axis (x, y or z) for the circle",
+            params=("task_axes",),
+        )
     e1, e2 = circle.basis()
     for r in {0, 1, 2} - pos:
         if abs(e1[r]) > 1e-12 or abs(e2[r]) > 1e-12:
             raise ConfigError(
                 f"the circle moves along {'xyz'[r]}, which is not a task axis ({task.axes}); "
-                "tilt it with --normal or add the axis to --task-axes"
+                "tilt it with the normal or add the axis to the task axes",
+                params=("normal", "task_axes"),
             )
 
 
@@ -468,79 +481,27 @@ def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate
     return h00 * Qn[seg] + h10 * dQn[seg] + h01 * Qn[seg + 1] + h11 * dQn[seg + 1]
 
 
-class _BatchLU:
-    """Partial-pivoting LU of a stack of small square matrices (the pivot choice of LAPACK
-    getrf and of Eigen's PartialPivLU, which the per-step rate solver uses: the first largest
-    |entry| of the column), structure of arrays: ``A[i][j]`` is entry
-    (i, j) over the K matrices, a float or a (K,) array."""
-
-    def __init__(self, A: list):
-        n = len(A)
-        K = max(np.size(v) for row in A for v in row)
-        U = [[np.array(np.broadcast_to(v, (K,)), dtype=float) for v in row] for row in A]
-        self.swaps = []
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for c in range(n - 1):
-                p = np.argmax(np.abs(np.stack([U[i][c] for i in range(c, n)])), axis=0)
-                self.swaps.append(p)
-                U[c:] = _swap(U[c:], p)
-                for i in range(c + 1, n):
-                    low = U[i][c] = U[i][c] / U[c][c]
-                    for j in range(c + 1, n):
-                        U[i][j] = U[i][j] - low * U[c][j]
-        self.U, self.n = U, n
-
-    def well_conditioned(self) -> np.ndarray:
-        """:class:`_RateSolver`'s test: the last pivot against the first, > _DAMP_BELOW."""
-        with np.errstate(invalid="ignore"):
-            return np.abs(self.U[-1][-1]) > _DAMP_BELOW * np.abs(self.U[0][0])
-
-    def solve(self, b: list) -> list:
-        """x of A x = b, ``b`` a list of n (K,) arrays (meaningless where a pivot is 0)."""
-        n, U = self.n, self.U
-        y = list(b)
-        for c, p in enumerate(self.swaps):
-            y[c:] = _swap(y[c:], p)
-        x = [None] * n
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for i in range(n):
-                for j in range(i):
-                    y[i] = y[i] - U[i][j] * y[j]
-            for i in reversed(range(n)):
-                s = y[i]
-                for j in range(i + 1, n):
-                    s = s - U[i][j] * x[j]
-                x[i] = s / U[i][i]
-        return x
-
-
-def _sum(values: list):
-    """Sum of Values (floats or arrays), folding 0 constants."""
-    return functools.reduce(add, values, 0.0)
-
-
-def _swap(rows: list, p: np.ndarray) -> list:
-    """``rows`` with, per batch entry, row 0 and row p exchanged (a row: an array or a list of
-    arrays)."""
-    if len(rows) == 1:
-        return rows
-    if isinstance(rows[0], list):
-        cols = [_swap([r[j] for r in rows], p) for j in range(len(rows[0]))]
-        return [[col[i] for col in cols] for i in range(len(rows))]
-    top = np.choose(p, rows)
-    return [top] + [np.where(p == i, rows[0], r) for i, r in enumerate(rows) if i > 0]
-
-
 #: Samples per chunk of the batched rate law (the working set stays in cache).
 _CHUNK = 16384
+
+
+def _lu_factors(J: np.ndarray) -> np.ndarray:
+    """LU factors (m, n, n) of each J (m, n, n) by LAPACK getrf (scipy.linalg.lu_factor); an
+    exactly singular J gives a zero pivot, which the conditioning test rejects."""
+    from scipy.linalg import LinAlgWarning, lu_factor
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinAlgWarning)  # singular ones: rejected, not solved
+        return lu_factor(J, check_finite=False)[0]
 
 
 def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, ddQ, err):
     """The rate law and its derivative at all samples at once, for a square position task:
     dq = J^-1 (c - k x) (c = dx_ref + k x_ref), ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq),
-    x, J and dJ dq from :mod:`hydromanip.physics.batch`, one LU per J. Fills ``err`` everywhere and
-    ``dQ``, ``ddQ`` where J passes the solver's LU test; returns that mask (the rest need the
-    damped solve)."""
+    x, J and dJ dq from :mod:`hydromanip.physics.batch`, the conditioning test on LAPACK's LU
+    factors (the per-step solver's pivots), the solves by numpy's batched LAPACK gesv. Fills
+    ``err`` everywhere and ``dQ``, ``ddQ`` where J passes the test; returns that mask (the
+    rest need the damped solve)."""
     model, fid = arm.model, arm.robot.ee_id
     joint, nv = model.frames[fid].parentJoint, model.nv
     ok = np.zeros(len(Q), dtype=bool)
@@ -549,26 +510,23 @@ def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, 
         poses = chain.poses(np.ascontiguousarray(Q[sl].T))
         xs = chain.frame_position(poses, fid)
         cols = chain.point_jacobian(poses, joint, xs)
-        J = [[cols[c][r] if c in cols else 0.0 for c in range(nv)] for r in rows]
-        x = [as_array(xs[r], n) for r in rows]
-        cr, vr, ar, xr = (np.ascontiguousarray(a[sl].T) for a in (c_ref, vel_ref, acc_ref, x_ref))
-        err[sl] = np.sqrt(sum((xi - xri) ** 2 for xi, xri in zip(x, xr, strict=True)))
-        lu = _BatchLU(J)
-        good = ok[sl] = _well_conditioned(lu)
-        dq = lu.solve([c - gain * xi for c, xi in zip(cr, x, strict=True)])
-        dq = [np.where(good, d, 0.0) for d in dq]
-        bias = point_bias_acceleration(chain, poses, joint, xs, dq)
-        Jdq = [_sum([mul(Jij, d) for Jij, d in zip(row, dq, strict=True)]) for row in J]
-        db = [a + gain * (v - jd) - bias[r] for a, v, jd, r in zip(ar, vr, Jdq, rows, strict=True)]
-        ddq = lu.solve(db)
-        dQ[sl][good] = np.stack(dq, axis=1)[good]
-        ddQ[sl][good] = np.stack(ddq, axis=1)[good]
+        J = np.zeros((n, len(rows), nv))
+        for c, col in cols.items():
+            for i, r in enumerate(rows):
+                J[:, i, c] = as_array(col[r], n)
+        x = np.stack([as_array(xs[r], n) for r in rows], axis=1)
+        err[sl] = np.linalg.norm(x - x_ref[sl], axis=1)
+        good = ok[sl] = _well_conditioned(_lu_factors(J))
+        Jg = J[good]
+        dq = np.zeros((n, nv))
+        dq[good] = np.linalg.solve(Jg, (c_ref[sl] - gain * x)[good][..., None])[..., 0]
+        bias = point_bias_acceleration(chain, poses, joint, xs, list(dq.T))
+        bias = np.stack([as_array(bias[r], n) for r in rows], axis=1)
+        Jdq = (J @ dq[..., None])[..., 0]
+        db = acc_ref[sl] + gain * (vel_ref[sl] - Jdq) - bias
+        dQ[sl][good] = dq[good]
+        ddQ[sl][good] = np.linalg.solve(Jg, db[good][..., None])[..., 0]
     return ok
-
-
-def _well_conditioned(lu: _BatchLU) -> np.ndarray:
-    """Where the batch LU passes the rate solver's test (a hook for the tests)."""
-    return lu.well_conditioned()
 
 
 def track(
@@ -602,8 +560,9 @@ def track(
 
     Where the task is square and position only and the joints are batch-supported, x, J, dq,
     dJ dq (closed form, :func:`hydromanip.physics.batch.point_bias_acceleration`) and ddq of all
-    samples are evaluated at once; samples that fail the LU conditioning test, redundant
-    arms and orientation rows take the per-sample path, with dJ from Pinocchio.
+    samples are evaluated at once; samples that fail the LU conditioning test of
+    :class:`_RateSolver`, redundant arms and orientation rows take the per-sample path, with
+    dJ from Pinocchio.
 
     Args:
         arm: The arm.
@@ -729,7 +688,8 @@ def track(
         raise TrajectoryError(
             f"the arm cannot follow the circle: tracking error {err[worst]:.3g} m at "
             f"t = {t[worst]:.3f} s (the path crosses a singularity or a joint limit); "
-            "move --center or reduce --radius"
+            "move the centre or reduce the radius",
+            params=("center", "radius"),
         )
     return JointTrajectory(
         t=t, q=Q, dq=dQ, ddq=ddQ, x_ref=x_ref, dx_ref=dx_ref, task=task, damped=damped

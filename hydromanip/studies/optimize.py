@@ -40,7 +40,9 @@ from hydromanip.io.output import json_safe
 from hydromanip.model.arm import Arm
 from hydromanip.physics.measures import ELLIPSOIDS, MEASURE_NAMES, MEASURES
 from hydromanip.physics.trajectory import Circle, Task
-from hydromanip.studies.correlation import PAPER_TABLE2
+from hydromanip.studies.correlation import PAPER_TABLE2, spearman
+from hydromanip.studies.sampling import configurations
+from hydromanip.studies.summary import per_lap
 
 #: Violation given to a candidate whose circle cannot be followed at all.
 UNREACHABLE_VIOLATION = 1e6
@@ -87,18 +89,26 @@ class SearchSettings:
             low = 1 if name in ("popsize", "search_laps", "workers") else 0
             if isinstance(v, bool) or int(v) != v or v < low:
                 raise ConfigError(
-                    f"{name.replace('_', '-')} must be a whole number >= {low}, got {v}"
+                    f"{name} must be a whole number >= {low}, got {v}", params=(name,)
                 )
         if self.grid == 1:
-            raise ConfigError("grid must be 0 (no grid) or >= 2 points per axis, got 1")
+            raise ConfigError(
+                "grid must be 0 (no grid) or >= 2 points per axis, got 1", params=("grid",)
+            )
         if not math.isfinite(self.search_rate) or self.search_rate <= 0:
-            raise ConfigError(f"search-rate must be a number > 0 [Hz], got {self.search_rate}")
+            raise ConfigError(
+                f"search_rate must be a number > 0 [Hz], got {self.search_rate}",
+                params=("search_rate",),
+            )
         if not (math.isfinite(self.margin) and 0 <= self.margin < 0.5):
             raise ConfigError(
-                f"margin must be in [0, 0.5) (a fraction of each range), got {self.margin}"
+                f"margin must be in [0, 0.5) (a fraction of each range), got {self.margin}",
+                params=("margin",),
             )
         if not (math.isfinite(self.tilt_deg) and 0 <= self.tilt_deg < 90):
-            raise ConfigError(f"tilt must be in [0, 90) deg, got {self.tilt_deg}")
+            raise ConfigError(
+                f"tilt_deg must be in [0, 90) deg, got {self.tilt_deg}", params=("tilt_deg",)
+            )
 
 
 #: Settings small enough for a test or a first look (~10-20 s on the paper's arm).
@@ -116,14 +126,17 @@ class Box:
     def __post_init__(self):
         lo, hi = np.asarray(self.lower, float), np.asarray(self.upper, float)
         if lo.shape != (3,) or hi.shape != (3,):
-            raise ConfigError("box: expected XMIN XMAX YMIN YMAX ZMIN ZMAX (six numbers) [m]")
+            raise ConfigError(
+                "box: expected XMIN XMAX YMIN YMAX ZMIN ZMAX (six numbers) [m]", params=("box",)
+            )
         if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
-            raise ConfigError("box: the six bounds must be finite numbers [m]")
+            raise ConfigError("box: the six bounds must be finite numbers [m]", params=("box",))
         for k in range(3):
             if lo[k] > hi[k]:
                 raise ConfigError(
                     f"box is empty: {AXES[k]}min {lo[k]} > {AXES[k]}max {hi[k]}; give "
-                    "XMIN XMAX YMIN YMAX ZMIN ZMAX with each min <= max"
+                    "XMIN XMAX YMIN YMAX ZMIN ZMAX with each min <= max",
+                    params=("box",),
                 )
 
     @property
@@ -136,13 +149,6 @@ class Box:
         return {"lower_m": list(self.lower), "upper_m": list(self.upper), "source": self.source}
 
 
-def _configurations(arm: Arm, samples: int, seed: int) -> np.ndarray:
-    """Seeded uniform configurations inside the joint limits (+-pi where a joint has none)."""
-    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi)
-    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi)
-    return np.random.default_rng(seed).uniform(lo, hi, size=(samples, len(lo)))
-
-
 def circle_extent(circle: Circle) -> np.ndarray:
     """Half-extent of the circle along x, y, z [m]: r sqrt(e1_k^2 + e2_k^2)."""
     e1, e2 = circle.basis()
@@ -152,11 +158,12 @@ def circle_extent(circle: Circle) -> np.ndarray:
 def workspace_box(
     arm: Arm, template: Circle, task: Task | None = None, samples: int = 20000, seed: int = 0
 ) -> Box:
-    """The box of centres from the arm's reach: seeded random configurations inside the joint
-    limits whose cylinder lengths fit their strokes give end-effector positions; their bounding
-    box, shrunk on each side by half the circle's extent along that axis (only half: the
-    samples' box is a little smaller than the true one, and a box face must not cut off the
-    optimum; :func:`optimize_placement` reports an optimum on a face).
+    """The box of centres from the arm's reach: seeded configurations inside the joint limits
+    (:func:`hydromanip.studies.sampling.configurations`) whose cylinder lengths fit their
+    strokes give end-effector positions; their bounding box, shrunk on each side by half the
+    circle's extent along that axis (only half: the samples' box is a little smaller than the
+    true one, and a box face must not cut off the optimum; :func:`optimize_placement` reports an
+    optimum on a face).
 
     Raises:
         ConfigError: If the circle does not fit in that box.
@@ -164,7 +171,7 @@ def workspace_box(
     from hydromanip.physics.kinematics import evaluate
 
     task = task or Task()
-    kin = evaluate(arm, _configurations(arm, samples, seed), task.rows)
+    kin = evaluate(arm, configurations(arm, samples, seed), task.rows)
     cyl = arm.is_cylinder
     L, closed = kin.L[:, cyl], arm.closed_length[cyl]
     fits = ((closed <= L) & (closed + arm.stroke[cyl] >= L)).all(axis=1)
@@ -175,8 +182,9 @@ def workspace_box(
         k = int(np.argmax(lower - upper))
         raise ConfigError(
             f"a circle of radius {template.radius:.3g} m does not fit in the arm's workspace "
-            f"along {AXES[k]} ({x[:, k].min():.3f} to {x[:, k].max():.3f} m); reduce --radius "
-            "or give --box"
+            f"along {AXES[k]} ({x[:, k].min():.3f} to {x[:, k].max():.3f} m); reduce the radius "
+            "or give a box",
+            params=("radius", "box"),
         )
     # Round outwards to the millimetre so the box is readable and reproducible.
     lower, upper = np.floor(lower * 1e3) / 1e3, np.ceil(upper * 1e3) / 1e3
@@ -264,9 +272,7 @@ def normalised_margins(arm: Arm, report: dict) -> np.ndarray:
 
 def pump_energy_per_lap(result) -> float:
     """Pump energy per lap [J] of a run, exactly as ``summarise`` computes it."""
-    from hydromanip.studies.summary import _per_lap
-
-    return _per_lap(result.hyd.P_pump.sum(axis=1), result)
+    return per_lap(result.hyd.P_pump.sum(axis=1), result)
 
 
 def lap_means(result) -> dict[str, float]:
@@ -441,19 +447,6 @@ def _evaluate_in_worker(job) -> Candidate:
 
 
 # --- statistics ---------------------------------------------------------------------------
-
-
-def spearman(x: Sequence[float], y: Sequence[float]) -> float | None:
-    """Spearman's rank correlation over the finite pairs; None if fewer than 3 or one is flat."""
-    import scipy.stats
-
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
-    if x.size < 3 or np.ptp(x) <= 1e-13 * np.abs(x).max() or np.ptp(y) == 0:
-        return None
-    rho = float(scipy.stats.spearmanr(x, y).statistic)
-    return float(np.clip(rho, -1.0, 1.0)) if math.isfinite(rho) else None
 
 
 def spearman_table(candidates: Sequence[Candidate]) -> dict[str, float | None]:
@@ -736,8 +729,9 @@ def optimize_placement(
         n_reach = sum(c.reachable for c in cands)
         raise HydromanipError(
             f"no feasible placement among {len(cands)} candidates ({n_reach} reachable, "
-            f"{sum(c.feasible for c in cands)} feasible); reduce --radius, widen --box, or raise "
-            "the search effort (--grid, --maxiter)"
+            f"{sum(c.feasible for c in cands)} feasible); reduce the radius, widen the box, or "
+            "raise the search effort (grid, maxiter)",
+            params=("radius", "box", "grid", "maxiter"),
         )
     t = time.perf_counter()
     config = dict(config or {})
@@ -769,7 +763,8 @@ def optimize_placement(
     if optimum is None:
         raise HydromanipError(
             "the best placements found are feasible at the search rate but not at the full "
-            "rate; raise --margin or --search-rate"
+            "rate; raise the margin or the search rate",
+            params=("margin", "search_rate"),
         )
     reach = [c for c in cands if c.reachable]
     feas = [c for c in cands if c.feasible]
