@@ -132,14 +132,16 @@ def check_analysable(robot: Robot) -> None:
                 f"{robot.source}: joint {name!r} mimics joint {mimics[name]!r} and moves the "
                 f"end-effector frame {robot.ee_frame!r}; hydromanip does not support mimic joints "
                 "on the end effector's chain: make it an independent joint (remove <mimic>) or "
-                "fixed, or choose another --ee"
+                "fixed, or choose another end-effector frame",
+                params=("ee",),
             )
     if chain and not any(_is_revolute(model.joints[model.getJointId(n)]) for n in chain):
         raise RobotError(
             f"{robot.source}: every joint moving the end-effector frame {robot.ee_frame!r} is "
             f"prismatic ({', '.join(chain)}); hydromanip analyses arms with at least one "
             "revolute joint on that chain (a gantry's Jacobian is constant): add one, or "
-            "choose another --ee"
+            "choose another end-effector frame",
+            params=("ee",),
         )
 
 
