@@ -1,6 +1,5 @@
 """Analyse the paper's arm (or another) along a circle: ``python scripts/run_circle.py --help``."""
 
-import gc
 import sys
 
 
@@ -11,11 +10,7 @@ def main() -> int:
     except KeyboardInterrupt:
         print("run_circle.py: interrupted; earlier results are unchanged", file=sys.stderr)
         return 130
-    code = run_circle_main(sys.argv[1:])
-    # The process ends now: exempt every object from the collection Python runs at exit, which
-    # would only visit them (~0.3 s, a fifth of the run).
-    gc.freeze()
-    return code
+    return run_circle_main(sys.argv[1:])
 
 
 if __name__ == "__main__":

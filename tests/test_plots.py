@@ -9,7 +9,9 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
+from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib.image
@@ -276,11 +278,24 @@ def test_import_and_use_do_not_touch_pyplot(tmp_path):
     assert result.stdout.strip() == "ok"
 
 
-# --- drawing in forked processes ---------------------------------------------------------------
+# --- drawing in an executor ------------------------------------------------------------------
 
 
 def pngs(directory: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
+
+
+def children() -> set[int]:
+    """The pids of this process's children (Linux: /proc/self/task/*/children)."""
+    return {
+        int(pid)
+        for task in Path("/proc/self/task").iterdir()
+        for pid in (task / "children").read_text().split()
+    }
+
+
+def fork_pool(workers: int = 2) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
 
 
 @pytest.fixture(scope="module")
@@ -291,111 +306,68 @@ def drawn_here(ts3, tmp_path_factory) -> dict[str, bytes]:
     return pngs(out)
 
 
-def test_two_processes_draw_the_same_files(ts3, drawn_here, tmp_path, monkeypatch):
-    monkeypatch.setattr(plots, "_PROCESSES", 2)
-    paths = write_figures(ts3, tmp_path, table2=TABLE2)
+def test_drawing_here_starts_no_process_or_thread(ts3, tmp_path):
+    before = children(), threading.enumerate()
+    write_figures(ts3, tmp_path, table2=TABLE2)
+    assert (children(), threading.enumerate()) == before
+
+
+def test_an_executor_of_processes_draws_the_same_files(ts3, drawn_here, tmp_path):
+    before = children()
+    with fork_pool() as pool:
+        paths = write_figures(ts3, tmp_path, table2=TABLE2, executor=pool)
     assert [p.name for p in paths] == list(FIGURE_NAMES)
     assert pngs(tmp_path) == drawn_here  # byte for byte
-    assert multiprocessing.active_children() == []
+    assert children() == before  # the pool, shut down, left no process behind
 
 
-def test_turn_order_covers_every_figure_once():
+def test_every_figure_is_handed_to_the_executor_once():
     assert sorted(plots._BY_COST) == sorted(FIGURE_NAMES)
 
 
-@pytest.mark.parametrize("processes", [0, 1, 2])
-def test_figure_writer_writes_what_write_figures_writes(processes, ts3, drawn_here, tmp_path):
-    with plots.FigureWriter(processes) as writer, writer.writing(ts3, tmp_path, table2=TABLE2):
-        pass
-    assert pngs(tmp_path) == drawn_here
-    assert multiprocessing.active_children() == []
-
-
-def test_figure_writer_raises_the_drawing_error_here(ts3, tmp_path):
+def test_an_error_in_a_process_is_raised_here(ts3, tmp_path):
     bad = {**ts3, "q2": ts3["q2"][:-1]}
-    with (
-        pytest.raises(InputError, match="'q2'"),
-        plots.FigureWriter() as writer,
-        writer.writing(bad, tmp_path),
-    ):
-        pass
-    assert multiprocessing.active_children() == []
+    with fork_pool() as pool, pytest.raises(InputError, match="'q2'"):
+        write_figures(bad, tmp_path, executor=pool)
 
 
-def test_figure_writer_stops_drawing_when_the_block_raises(ts3, tmp_path, capfd):
-    out = tmp_path / "figures"
-    with (
-        pytest.raises(KeyboardInterrupt),
-        plots.FigureWriter() as writer,
-        writer.writing(ts3, out, table2=TABLE2),
-    ):
-        raise KeyboardInterrupt
-    assert multiprocessing.active_children() == []
-    before = sorted(out.rglob("*")) if out.exists() else []
-    time.sleep(1.0)
-    assert (sorted(out.rglob("*")) if out.exists() else []) == before
-    assert capfd.readouterr().err == ""  # the send cut short, the processes ended: all quiet
+def _write_after(seconds: float, path: Path) -> Path:
+    """A drawing function for draw_all: wait, then write ``path``; a negative wait fails."""
+    if seconds < 0:
+        raise OutputError(f"cannot write {path}: test; choose another --out directory")
+    time.sleep(seconds)
+    path.write_text("drawn")
+    return path
 
 
-def test_figure_writer_reports_a_killed_process_as_an_output_error(ts3, tmp_path):
-    with plots.FigureWriter() as writer:
-        os.kill(writer._process.pid, signal.SIGKILL)
-        with (
-            pytest.raises(OutputError, match="drawing the figures ended with signal 9"),
-            writer.writing(ts3, tmp_path),
-        ):
-            pass
-    assert multiprocessing.active_children() == []
+def test_after_an_error_nothing_of_the_call_draws(tmp_path):
+    """The first job fails at once: those already handed to a process (at most 2 running and
+    3 queued) are waited for, the rest cancelled; the directory no longer changes once
+    draw_all has raised."""
+    jobs = [(-1.0, tmp_path / "0"), *((0.3, tmp_path / str(k)) for k in range(1, 10))]
+    with fork_pool() as pool:
+        with pytest.raises(OutputError, match="test; choose another"):
+            plots.draw_all(_write_after, jobs, pool)
+        after = sorted(tmp_path.iterdir())
+        time.sleep(1.0)
+        assert sorted(tmp_path.iterdir()) == after
+    assert len(after) <= 5  # the later jobs never ran
 
 
-def test_figure_writer_process_ends_with_its_caller(tmp_path):
-    """A caller killed outright (no cleanup) leaves no figure process behind."""
-    code = (
-        "import os, hydromanip.viz.plots as p; "
-        "w = p.FigureWriter(); print(w._process.pid); os._exit(0)"
-    )
-    result = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
-    )
-    pid = int(result.stdout)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and _alive(pid):
-        time.sleep(0.1)
-    assert not _alive(pid)
+def _die() -> None:
+    os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _alive(pid: int) -> bool:
-    """Whether ``pid`` runs (a zombie does not count: it no longer runs)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
-    except (FileNotFoundError, IndexError):
-        return False
+def test_a_killed_process_is_an_output_error(ts3, tmp_path):
+    with fork_pool() as pool:
+        with pytest.raises(BrokenExecutor):
+            pool.submit(_die).result()
+        with pytest.raises(OutputError, match="a process drawing the figures ended abruptly"):
+            write_figures(ts3, tmp_path, executor=pool)
 
 
-def _draw_numbers(data, out_dir, *, fail=False):
-    """A drawing function for FigureWriter: one text file per number, or an OutputError."""
-    if fail:
-        raise OutputError(f"cannot write {out_dir}: test; choose another --out directory")
-    paths = []
-    for k, x in enumerate(data):
-        path = Path(out_dir) / f"{k}.txt"
-        path.write_text(repr(x))
-        paths.append(path)
-    return paths
-
-
-@pytest.mark.parametrize("processes", [0, 1])
-def test_figure_writer_runs_any_drawing_function_and_keeps_its_paths(processes, tmp_path):
-    """The workspace map's heatmaps go through the same writer with their own function."""
-    with plots.FigureWriter(processes, draw=_draw_numbers) as writer:
-        with writer.writing([1.5, 2.5], tmp_path):
-            pass
-        assert writer.written == [tmp_path / "0.txt", tmp_path / "1.txt"]
-    assert (tmp_path / "1.txt").read_text() == "2.5"
-    with (
-        pytest.raises(OutputError, match="test; choose another"),
-        plots.FigureWriter(processes, draw=_draw_numbers) as writer,
-        writer.writing([1.0], tmp_path, fail=True),
-    ):
-        pass
-    assert multiprocessing.active_children() == []
+def test_draw_all_keeps_the_order_of_the_jobs(tmp_path):
+    jobs = [(0.2, tmp_path / "slow"), (0.0, tmp_path / "quick")]
+    with fork_pool() as pool:
+        assert plots.draw_all(_write_after, jobs, pool) == [tmp_path / "slow", tmp_path / "quick"]
+    assert plots.draw_all(_write_after, jobs) == [tmp_path / "slow", tmp_path / "quick"]

@@ -8,6 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from hydromanip.cli._process import tune_process
 from hydromanip.errors import HydromanipError, one_line
 
 DEFAULT_OUT = Path("results/circle")
@@ -286,20 +287,18 @@ def run(args: argparse.Namespace) -> int:
     """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
     ellipsoids.html); see README.md."""
+    from hydromanip.cli._process import figure_pool
     from hydromanip.io.output import check_writable, result_set, write_json, write_timeseries
-    from hydromanip.viz.plots import FigureWriter
+    from hydromanip.viz import plots
 
     check_writable(args.out)  # fail before the long computation, creating nothing
     out: Path = args.out
-    # Forked before the analysis imports Pinocchio and scipy: matplotlib loads there meanwhile,
-    # and the figures are drawn there while this process writes the other files.
-    with FigureWriter() as figures:
+    # Started before the analysis: matplotlib loads in the figure processes meanwhile.
+    with figure_pool() as pool:
         result, summary = _analyse(args)
         columns, table2 = result.columns(), summary["analysis"]["table2"]
-        with (
-            result_set(out) as stage,  # all files or none: earlier results survive any failure
-            figures.writing(columns, stage / "figures", table2=table2),
-        ):
+        with result_set(out) as stage:  # all files or none: earlier results survive any failure
+            plots.write_figures(columns, stage / "figures", table2=table2, executor=pool)
             write_timeseries(stage / "timeseries.csv", columns)
             write_json(stage / "summary.json", summary)
             scene = _scene(args, stage, result)
@@ -580,6 +579,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def _dispatch(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
+    tune_process()
     args = parser.parse_args(argv)
     try:
         with warnings.catch_warnings():

@@ -4,7 +4,8 @@
 - :func:`result_set`: a whole run's files (CSV, JSON, figures, ...) are written into a hidden
   staging directory beside the output directory, then moved in by renames; if anything fails
   (disk full, Ctrl-C, an error) before the last rename, the output directory is exactly as it
-  was, and a failure while moving in rolls back the renames already done.
+  was, and a failure while moving in (Ctrl-C included: it arrives as KeyboardInterrupt) rolls
+  back the renames already done.
 - :func:`check_writable`: an early check that ``--out`` can be written, which creates nothing.
 """
 
@@ -14,10 +15,9 @@ import contextlib
 import errno as errno_codes
 import json
 import os
+import secrets
 import shutil
-import signal
 import tempfile
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -26,13 +26,6 @@ from hydromanip.errors import OutputError
 #: The list of the files of the last complete set, kept in the output directory, so that the
 #: next run can remove the files it no longer writes (e.g. a figure that no longer applies).
 MANIFEST = ".hydromanip-files.json"
-
-
-def _umask() -> int:
-    """The process's umask (read by setting it, then restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _reason(exc: OSError) -> str:
@@ -47,20 +40,23 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     so a reader never sees a half-written file and earlier results survive.
     """
     path = Path(path)
+    tmp_path = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
+        # Created as open() creates a file (0o666 less the umask, applied by the kernel), so the
+        # renamed file has the mode a plain write would give; O_EXCL: never an existing file.
+        os.close(os.open(tmp_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     except OSError as exc:
         raise OutputError(
             f"cannot write to {path.parent}: {_reason(exc)}; choose a writable --out directory",
             path=str(path.parent),
             errno=exc.errno,
         ) from exc
-    tmp_path = Path(tmp)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
     try:
         yield tmp_path
-        os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes it private (0600)
         os.replace(tmp_path, path)
     except OSError as exc:
         tmp_path.unlink(missing_ok=True)
@@ -128,62 +124,49 @@ def _previous_files(out: Path) -> list[str]:
     return safe
 
 
-class _DeferInterrupt:
-    """Hold back Ctrl-C (SIGINT) while the renames run; the last one has then already happened,
-    so the run completes (it is not interrupted afterwards)."""
-
-    def __enter__(self):
-        self.old = None
-        if threading.current_thread() is threading.main_thread():
-            with contextlib.suppress(ValueError, OSError):
-                self.old = signal.signal(signal.SIGINT, lambda *_: None)
-        return self
-
-    def __exit__(self, *exc):
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
-        return False
-
-
 def _commit(stage: Path, out: Path) -> None:
-    """Move every file of ``stage`` into ``out`` by renames; all or nothing."""
+    """Move every file of ``stage`` into ``out`` by renames; all or nothing.
+
+    Each step is recorded before it is taken, and undoing a step that was not taken is a no-op
+    (its file is missing), so an exception between any two statements, KeyboardInterrupt
+    included, leaves ``out`` as it was.
+    """
     new = [name for name in _files(stage) if name != MANIFEST]
     stale = [name for name in _previous_files(out) if name not in new]
     (stage / MANIFEST).write_text(json.dumps(new, indent=1) + "\n")
     backup = Path(tempfile.mkdtemp(prefix=".previous.", dir=stage))
     done: list[tuple[str, str]] = []  # (action, name), to undo in reverse order
     created_out = not out.exists()
-    with _DeferInterrupt():
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            for name in [*new, MANIFEST]:
-                target, keep = out / name, backup / name
-                target.parent.mkdir(parents=True, exist_ok=True)
-                had = target.is_file()
-                if had:
-                    keep.parent.mkdir(parents=True, exist_ok=True)
-                    try:
-                        os.link(target, keep)  # a second name: the old file stays readable
-                    except OSError:
-                        shutil.copy2(target, keep)
-                os.replace(stage / name, target)
-                done.append(("replaced" if had else "added", name))
-            for name in stale:
-                target, keep = out / name, backup / name
-                if target.is_file():
-                    keep.parent.mkdir(parents=True, exist_ok=True)
-                    os.replace(target, keep)
-                    done.append(("removed", name))
-        except BaseException:
-            for action, name in reversed(done):
-                with contextlib.suppress(OSError):
-                    if action == "added":
-                        (out / name).unlink()
-                    else:
-                        os.replace(backup / name, out / name)
-            if created_out and not _files(out):
-                shutil.rmtree(out, ignore_errors=True)
-            raise
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name in [*new, MANIFEST]:
+            target, keep = out / name, backup / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            had = target.is_file()
+            if had:
+                keep.parent.mkdir(parents=True, exist_ok=True)
+                try:
+                    os.link(target, keep)  # a second name: the old file stays readable
+                except OSError:
+                    shutil.copy2(target, keep)
+            done.append(("replaced" if had else "added", name))
+            os.replace(stage / name, target)
+        for name in stale:
+            target, keep = out / name, backup / name
+            if target.is_file():
+                keep.parent.mkdir(parents=True, exist_ok=True)
+                done.append(("removed", name))
+                os.replace(target, keep)
+    except BaseException:
+        for action, name in reversed(done):
+            with contextlib.suppress(OSError):
+                if action == "added":
+                    (out / name).unlink()
+                else:
+                    os.replace(backup / name, out / name)
+        if created_out and not _files(out):
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 @contextlib.contextmanager

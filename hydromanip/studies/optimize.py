@@ -345,40 +345,14 @@ class Evaluator:
 
     def evaluate_one(self, p: np.ndarray, stage: str, index: int) -> Candidate:
         """Run the pipeline on the placement ``p`` at the search settings."""
-        from hydromanip.studies.pipeline import analyse_circle
+        return _candidate(*self._job(p, stage, index))
 
+    def _job(self, p: np.ndarray, stage: str, index: int) -> tuple:
+        """The arguments of :func:`_candidate` for the placement ``p``: all it needs."""
         center, tilt, normal = self.placement(p)
         common = dict(index=index, stage=stage, center=center, tilt=tilt, normal=normal)
-        try:
-            circle = replace(self.search, center=center, normal=normal)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                result = analyse_circle(self.arm, circle, self.power_pressure, self.task)
-        except HydromanipError as exc:
-            return Candidate(
-                **common,
-                reachable=False,
-                feasible=False,
-                usable=False,
-                min_margin=-math.inf,
-                violation=UNREACHABLE_VIOLATION,
-                energy=math.nan,
-                measures=dict.fromkeys(MEASURE_NAMES, math.nan),
-                message=str(exc),
-            )
-        m = normalised_margins(self.arm, result.feasibility)
-        violation = float(np.maximum(self.settings.margin - m, 0.0).sum())
-        return Candidate(
-            **common,
-            reachable=True,
-            feasible=bool(result.feasibility["feasible"]),
-            usable=bool(result.feasibility["feasible"]) and violation == 0.0,
-            min_margin=float(m.min()),
-            violation=violation,
-            energy=pump_energy_per_lap(result),
-            measures=lap_means(result),
-            margins=tuple(m.tolist()),
-        )
+        circle = replace(self.search, center=center, normal=normal)
+        return self.arm, circle, self.power_pressure, self.task, self.settings.margin, common
 
     def _key(self, p: np.ndarray) -> tuple:
         return tuple(np.round(np.asarray(p, float), 12).tolist())
@@ -394,11 +368,13 @@ class Evaluator:
                 pending.add(key)
                 todo.append(p)
         start = len(self.candidates)
-        jobs = [(p, stage, start + i) for i, p in enumerate(todo)]
+        jobs = [self._job(p, stage, start + i) for i, p in enumerate(todo)]
         if self._pool is not None and len(jobs) > 1:
-            new = self._pool.imap(_evaluate_in_worker, jobs)
+            # In chunks: a chunk is sent as one message, the arm pickled once for all its jobs.
+            chunk = math.ceil(len(jobs) / (4 * self.settings.workers))
+            new = self._pool.map(_candidate, *zip(*jobs, strict=True), chunksize=chunk)
         else:
-            new = (self.evaluate_one(*job) for job in jobs)
+            new = (_candidate(*job) for job in jobs)
         for cand, p in zip(new, todo, strict=True):
             self._cache[self._key(p)] = len(self.candidates)
             self.candidates.append(cand)
@@ -411,36 +387,64 @@ class Evaluator:
     # --- workers --------------------------------------------------------------------------
 
     def start_workers(self) -> None:
-        """Fork ``settings.workers`` processes (POSIX only; otherwise evaluate here)."""
-        import multiprocessing as mp
+        """Start ``settings.workers`` processes (fresh interpreters: ``spawn``), if 2 or more.
 
-        if self.settings.workers < 2 or "fork" not in mp.get_all_start_methods():
-            return
-        global _WORKER
-        _WORKER = self
-        self._pool = mp.get_context("fork").Pool(self.settings.workers, initializer=_init_worker)
+        They are a :class:`concurrent.futures.ProcessPoolExecutor`; each evaluation gets its
+        arm, circle and settings as arguments (:func:`_candidate`), so no state is shared. As
+        with any ``spawn`` pool, a script that starts one must run under
+        ``if __name__ == "__main__":``.
+        """
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        if self.settings.workers >= 2:
+            context = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(self.settings.workers, mp_context=context)
 
     def stop_workers(self) -> None:
-        """End the worker processes."""
-        global _WORKER
+        """End the worker processes (evaluations not started are cancelled) and wait for them."""
         if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
+            self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
-        _WORKER = None
 
 
-_WORKER: Evaluator | None = None
+def _candidate(
+    arm: Arm, circle: Circle, power_pressure: str, task: Task, margin: float, common: dict
+) -> Candidate:
+    """The candidate of one placement: ``analyse_circle`` on ``circle``, its margins measured
+    against ``margin``; ``common`` holds its index, stage, centre, tilt and normal. Every input
+    is an argument, so that a worker process needs nothing else."""
+    from hydromanip.studies.pipeline import analyse_circle
 
-
-def _init_worker() -> None:
-    # Pinocchio's batch RNEA runs OpenMP threads; OpenMP is not fork-safe once the parent has
-    # used it, so each forked worker runs it single-threaded (the workers are the parallelism).
-    os.environ["HYDROMANIP_THREADS"] = "1"
-
-
-def _evaluate_in_worker(job) -> Candidate:
-    return _WORKER.evaluate_one(*job)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = analyse_circle(arm, circle, power_pressure, task)
+    except HydromanipError as exc:
+        return Candidate(
+            **common,
+            reachable=False,
+            feasible=False,
+            usable=False,
+            min_margin=-math.inf,
+            violation=UNREACHABLE_VIOLATION,
+            energy=math.nan,
+            measures=dict.fromkeys(MEASURE_NAMES, math.nan),
+            message=str(exc),
+        )
+    m = normalised_margins(arm, result.feasibility)
+    violation = float(np.maximum(margin - m, 0.0).sum())
+    return Candidate(
+        **common,
+        reachable=True,
+        feasible=bool(result.feasibility["feasible"]),
+        usable=bool(result.feasibility["feasible"]) and violation == 0.0,
+        min_margin=float(m.min()),
+        violation=violation,
+        energy=pump_energy_per_lap(result),
+        measures=lap_means(result),
+        margins=tuple(m.tolist()),
+    )
 
 
 # --- statistics ---------------------------------------------------------------------------

@@ -480,10 +480,7 @@ FIGURES = (
 def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800) -> list[Path]:
     """PNG heatmaps of :data:`FIGURES` with the near-singular region hatched and cylinder
     stroke limits outlined (matplotlib Figure objects, Agg; no pyplot), in the order of
-    :data:`FIGURES`; drawn by :func:`hydromanip.viz.plots.draw_in_turns` (in two processes inside
-    a :class:`hydromanip.viz.plots.FigureWriter`)."""
-    from hydromanip.viz.plots import draw_in_turns
-
+    :data:`FIGURES`, drawn in this process."""
     out_dir = Path(out_dir)
     xa, ya, xl, yl, idx = _slice2d(wmap)
     step = [max(1, math.ceil(len(v) / max_pixels)) for v in (xa, ya)]
@@ -542,8 +539,7 @@ def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800
             fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
         return path
 
-    done = draw_in_turns(list(specs), heatmap, out_dir)
-    return [done[name] for name in specs]
+    return [heatmap(name) for name in specs]
 
 
 def map_command(args) -> int:
@@ -552,24 +548,19 @@ def map_command(args) -> int:
 
     from hydromanip.cli import _load_arm
     from hydromanip.io.output import check_writable, write_json
-    from hydromanip.viz.plots import FigureWriter
 
     check_writable(args.out)
     if not (0 <= args.near_singular <= 1):
         raise ConfigError(f"--near-singular must be in [0, 1], got {args.near_singular}")
-    # Forked first: matplotlib imports there while the map is computed, and the heatmaps are
-    # drawn there (and in a second process forked then) while this process writes map.npz.
-    with FigureWriter(draw=write_figures) as drawing:
-        arm, _ = _load_arm(args)
-        t0 = time.perf_counter()
-        wmap = workspace_map(
-            arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
-        )
-        t1 = time.perf_counter()
-        out = Path(args.out)
-        with drawing.writing(wmap, out):
-            write_npz(wmap, out / "map.npz")
-        figures = drawing.written
+    arm, _ = _load_arm(args)
+    t0 = time.perf_counter()
+    wmap = workspace_map(
+        arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
+    )
+    t1 = time.perf_counter()
+    out = Path(args.out)
+    write_npz(wmap, out / "map.npz")
+    figures = write_figures(wmap, out)
     t2 = time.perf_counter()
     wmap.info["seconds"] = {"compute": round(t1 - t0, 3), "write": round(t2 - t1, 3)}
     write_json(out / "map.json", summary(wmap))

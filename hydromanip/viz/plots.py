@@ -16,34 +16,31 @@ Normalised signals are divided by their maximum over the run, taken over the
 finite samples only; non-finite samples (e.g. an infinite condition number at a
 singular configuration) are not drawn.
 
-matplotlib is imported when the first figure is made, not with this module, so that
-:class:`FigureWriter` can fork a process that imports it while the caller computes.
+matplotlib is imported when the first figure is made, not with this module. The figures are
+drawn in the calling process, or in an executor the caller passes (:func:`draw_all`); this
+module starts no process or thread of its own.
 """
 
 from __future__ import annotations
 
-import contextlib
+import concurrent.futures
 import math
-import os
-import pickle
-import signal
-import threading
-import traceback
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hydromanip.errors import HydromanipError, InputError, OutputError, closest
+from hydromanip.errors import InputError, OutputError, closest
 from hydromanip.io.output import atomic_path, make_dir
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["FIGURE_NAMES", "FigureWriter", "build_figure", "normalise_by_max", "write_figures"]
+__all__ = ["FIGURE_NAMES", "build_figure", "draw_all", "normalise_by_max", "write_figures"]
 
 FIGURE_NAMES: tuple[str, ...] = (
     "ee_path.png",
@@ -464,6 +461,7 @@ def write_figures(
     out_dir: Path,
     *,
     table2: Sequence[Mapping] | None = None,
+    executor: Executor | None = None,
 ) -> list[Path]:
     """Write the run's figures as PNG files into ``out_dir``.
 
@@ -488,25 +486,39 @@ def write_figures(
             ``"found_sign_linear"``, ``"found_sign_nonlinear"``,
             ``"spearman_linear"`` and ``"spearman_nonlinear"`` (values may be
             None).
+        executor: Draw the figures there, each from ``ts``, ``table2`` and ``out_dir`` passed
+            to it (see :func:`draw_all`); None: in this process. Either way every figure
+            is written, or the call has stopped drawing, when it returns or raises.
 
     Returns:
         The paths written, in the order of :data:`FIGURE_NAMES`.
 
     Raises:
         InputError: A column is not 1-D or has another length than ``t``.
-        OutputError: ``out_dir`` or a file in it cannot be written.
+        OutputError: ``out_dir`` or a file in it cannot be written, or a process of
+            ``executor`` ended abruptly.
     """
     out_dir = make_dir(out_dir)
-    cols = _Columns(ts)
-    done = draw_in_turns(_BY_COST, lambda name: _write_one(name, cols, table2, out_dir), out_dir)
+    jobs = [(name, ts, table2, out_dir) for name in _BY_COST]
+    try:
+        paths = draw_all(_write_one, jobs, executor)
+    except concurrent.futures.BrokenExecutor as exc:  # a worker was killed (e.g. out of memory)
+        why = f"a process drawing the figures ended abruptly ({exc})"
+        raise OutputError(
+            f"cannot write {out_dir}: {why}; free space or choose another --out directory",
+            path=str(out_dir),
+        ) from exc
+    done = dict(zip(_BY_COST, paths, strict=True))
     return [done[name] for name in FIGURE_NAMES if done[name] is not None]
 
 
-def _write_one(name: str, cols: _Columns, table2: Sequence[Mapping] | None, out_dir: Path):
-    """Write figure ``name`` into ``out_dir`` and return its path; if it cannot be drawn,
-    remove a stale file of that name and return None."""
+def _write_one(
+    name: str, ts: Mapping[str, np.ndarray], table2: Sequence[Mapping] | None, out_dir: Path
+) -> Path | None:
+    """Write figure ``name`` of ``ts`` into ``out_dir`` and return its path; if it cannot be
+    drawn, remove a stale file of that name and return None."""
     path = out_dir / name
-    fig = _BUILDERS[name](cols, table2)
+    fig = _BUILDERS[name](_Columns(ts), table2)
     if fig is None:
         try:
             path.unlink(missing_ok=True)
@@ -521,15 +533,8 @@ def _write_one(name: str, cols: _Columns, table2: Sequence[Mapping] | None, out_
     return path
 
 
-# --- drawing in forked processes ----------------------------------------------------------
-
-#: How many processes :func:`draw_in_turns` (so :func:`write_figures`) draws in by default:
-#: 1, except in the process of a :class:`FigureWriter`, which sets it to the cores it may use
-#: (at most 2).
-_PROCESSES = 1
-
-#: The figures from the slowest to draw to the quickest (the default circle's): the processes
-#: of :func:`write_figures` take them in this order, each the next one not taken yet.
+#: The figures from the slowest to draw to the quickest (the default circle's): handed to an
+#: executor in this order, so that the last one taken is a quick one.
 _BY_COST = (
     "cylinder_forces_pressures.png",
     "measures.png",
@@ -541,233 +546,30 @@ _BY_COST = (
 )
 
 
-def draw_in_turns(
-    names: Sequence[str],
-    draw_one: Callable[[str], Path | None],
-    out_dir: Path,
-    processes: int | None = None,
-) -> dict[str, Path | None]:
-    """``draw_one(name)`` (the path written, or None) of every name, here or, with
-    ``processes`` > 1 (default: as many as this process may use, see :class:`FigureWriter`),
-    here and in a second process forked now (POSIX), the two taking the names in turns in
-    the order given (put the slowest first). ``out_dir`` is named in the error if the second
-    process dies."""
-    import multiprocessing as mp
-
-    processes = _PROCESSES if processes is None else processes
-    if processes < 2 or "fork" not in mp.get_all_start_methods():
-        return {name: draw_one(name) for name in names}
-    ctx = mp.get_context("fork")
-    turn = ctx.Value("i", 0)
-    inbox, outbox = ctx.Pipe(duplex=False)
-    helper = ctx.Process(target=_help_draw, args=(outbox, names, draw_one, turn))
-    # No SIGTERM between the fork and the `try` that ends the helper: it would outlive us.
-    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
-    try:
-        with contextlib.suppress(OSError):  # cannot fork (no memory, no process slots): alone
-            helper.start()
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
-        outbox.close()
-        done = _take_turns(names, draw_one, turn)
-        if helper.pid is not None:
-            done |= _reply(inbox, helper, out_dir)
-            helper.join()
-        return done
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
-        inbox.close()
-        _end(helper)
-
-
-def _take_turns(names: Sequence[str], draw_one, turn) -> dict[str, Path | None]:
-    """Draw the next of ``names`` that no process has taken, until none is left; on an
-    error, leave none for the others either."""
-    done = {}
-    while True:
-        with turn.get_lock():
-            k = turn.value
-            turn.value = k + 1
-        if k >= len(names):
-            return done
-        try:
-            done[names[k]] = draw_one(names[k])
-        except BaseException:
-            with turn.get_lock():
-                turn.value = len(names)
-            raise
-
-
-def _help_draw(outbox, names: Sequence[str], draw_one, turn) -> None:
-    """The second process of :func:`draw_in_turns`."""
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
-    _answer(outbox, lambda: _take_turns(names, draw_one, turn))
-
-
-def _answer(outbox, work: Callable[[], Any]) -> None:
-    """Send ``("ok", work())``, or ``("error", exception)`` where a hydromanip error travels as
-    it is and any other as a RuntimeError holding its traceback."""
-    try:
-        reply = ("ok", work())
-    except Exception as exc:
-        try:
-            portable = isinstance(exc, HydromanipError) and pickle.loads(pickle.dumps(exc))
-        except Exception:
-            portable = None
-        reply = ("error", portable or RuntimeError("".join(traceback.format_exception(exc))))
-    with contextlib.suppress(OSError):  # the caller has gone: nobody to tell
-        outbox.send(reply)
-
-
-def _reply(inbox, process, out_dir: Path):
-    """The value ``process`` (drawing into ``out_dir``) sent with :func:`_answer`; its error is
-    raised here, and so is an OutputError if it ended without a word (e.g. killed)."""
-    try:
-        status, value = inbox.recv()
-    except EOFError:
-        process.join()
-        code = process.exitcode
-        how = f"signal {-code}" if code is not None and code < 0 else f"status {code}"
-        raise OutputError(
-            f"cannot write {out_dir}: the process drawing the figures ended with {how}; free "
-            "space or choose another --out directory",
-            path=str(out_dir),
-        ) from None
-    if status == "error":
-        raise value
-    return value
-
-
-def _end(process) -> None:
-    """Stop ``process`` if it still runs (SIGTERM) and reap it (if it was started)."""
-    if process.pid is None:
-        return
-    if process.is_alive():
-        process.terminate()
-    process.join()
-
-
-def _exit_on_sigterm(signum, frame) -> None:
-    """End the processes this one started, then this one, at once (no unwinding: a half-written
-    figure is left in the staging directory, which its owner removes)."""
-    import multiprocessing as mp
-
-    for child in mp.active_children():
-        _end(child)
-    os._exit(128 + signum)
-
-
-def _serve(inbox, outbox, theirs, processes: int, draw: Callable) -> None:
-    """The process of a :class:`FigureWriter`: import matplotlib, then draw the job it gets."""
-    for conn in theirs:  # the caller's ends: without them, a caller gone is seen as EOF
-        conn.close()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the caller's, who then ends us
-    signal.signal(signal.SIGTERM, _exit_on_sigterm)
-    global _PROCESSES
-    _PROCESSES = processes
-    try:
-        _new_figure(1, "")  # imports matplotlib
-        failed = None
-    except Exception as exc:
-        failed = exc
-    try:
-        data, out_dir, kwargs = inbox.recv()
-    except EOFError:
-        return
-
-    def work():
-        if failed is not None:
-            raise failed
-        return draw(data, out_dir, **kwargs)
-
-    _answer(outbox, work)
-
-
-class FigureWriter:
-    """:func:`write_figures` (or ``draw``) in a forked process made before its data exist.
-
-    Importing matplotlib and drawing cost more than the rest of a run. Made first, the
-    process imports matplotlib while the caller computes; :meth:`writing` then hands it the
-    timeseries, and it draws (with a second process forked then, on 2 or more cores) while the
-    caller writes its other files. Ctrl-C reaches the caller only; leaving the ``with`` block
-    ends the processes. Without fork (not POSIX) or with ``processes=0``, the figures are
-    drawn in the caller, when the :meth:`writing` block ends.
+def draw_all(
+    draw: Callable[..., Path | None], jobs: Sequence[tuple], executor: Executor | None = None
+) -> list[Path | None]:
+    """``[draw(*job) for job in jobs]``, here or in ``executor``.
 
     Args:
-        processes: How many processes draw (default: 2 with 2 or more cores, else 1).
-        draw: ``draw(data, out_dir, **kwargs)`` writes the figures of ``data`` and returns
-            their paths; default :func:`write_figures` (the run's timeseries). One that
-            draws through :func:`draw_in_turns` (as the workspace map's) uses the
-            ``processes`` too.
+        draw: Draws one figure from its arguments and returns the path written (or None).
+            With an executor of processes, a module-level function whose arguments pickle
+            (arrays, paths): it gets everything it needs from them.
+        jobs: The arguments of each call; an executor starts them in this order.
+        executor: Where to draw (e.g. a :class:`concurrent.futures.ProcessPoolExecutor` the
+            caller owns and shuts down); None: one after the other in this process.
+
+    Returns:
+        The results in the order of ``jobs``, once every call has ended. On the first error
+        (KeyboardInterrupt included) the calls not started yet are cancelled, those running
+        are waited for, and the error is raised: nothing of this call draws afterwards.
     """
-
-    def __init__(self, processes: int | None = None, draw: Callable | None = None):
-        import multiprocessing as mp
-
-        if processes is None:
-            processes = min(2, os.cpu_count() or 1)
-        self._draw = draw or write_figures
-        self.written: list[Path] | None = None  #: the paths drawn, once writing() has ended
-        self._process = self._sender = None
-        if processes < 1 or "fork" not in mp.get_all_start_methods():
-            return
-        ctx = mp.get_context("fork")
-        self._inbox, outbox = ctx.Pipe(duplex=False)
-        inbox, self._outbox = ctx.Pipe(duplex=False)
-        process = ctx.Process(
-            target=_serve,
-            args=(inbox, outbox, (self._inbox, self._outbox), processes, self._draw),
-        )
-        try:
-            process.start()
-        except OSError:  # cannot fork (no memory, no process slots): draw in the caller
-            self._inbox.close()
-            self._outbox.close()
-        else:
-            self._process = process
-        inbox.close()
-        outbox.close()
-
-    @contextlib.contextmanager
-    def writing(self, data, out_dir: Path, **kwargs) -> Iterator[None]:
-        """Write the figures of ``data`` into ``out_dir`` (``draw(data, out_dir, **kwargs)``,
-        e.g. :func:`write_figures` of a timeseries with ``table2``) while the block runs; when
-        it ends, they are written (their paths in :attr:`written`), or the first error is
-        raised. If the block raises, the drawing is stopped (nothing is written afterwards)
-        and the error goes on."""
-        if self._process is None:
-            yield
-            self.written = self._draw(data, out_dir, **kwargs)
-            return
-        # Sent by a thread: if the process is still importing matplotlib, the pipe fills and
-        # waits for it, and this process goes on with its own files meanwhile.
-        self._sender = threading.Thread(
-            target=self._send, args=((data, Path(out_dir), kwargs),), daemon=True
-        )
-        try:
-            self._sender.start()
-            yield
-            self._sender.join()
-            self.written = _reply(self._inbox, self._process, Path(out_dir))
-            self._process.join()
-        finally:
-            self.close()
-
-    def _send(self, job) -> None:
-        with contextlib.suppress(OSError):  # the process has ended: _reply says how
-            self._outbox.send(job)
-
-    def close(self) -> None:
-        """End the process (if it still runs) and reap it."""
-        if self._process is not None:
-            _end(self._process)  # first: a send still under way then fails (broken pipe)
-            if self._sender is not None:
-                self._sender.join()
-            self._outbox.close()
-            self._inbox.close()
-            self._process = None
-
-    def __enter__(self) -> FigureWriter:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
+    if executor is None:
+        return [draw(*job) for job in jobs]
+    futures = [executor.submit(draw, *job) for job in jobs]
+    try:
+        return [future.result() for future in futures]
+    finally:
+        for future in futures:
+            future.cancel()
+        concurrent.futures.wait(futures)

@@ -1,0 +1,80 @@
+"""What the command line does with its own process and the processes it starts.
+
+The library leaves its host process as it found it; the command line owns its process, so
+this is the one place where it tunes it (:func:`tune_process`, called first by
+:func:`hydromanip.cli.main` and :func:`hydromanip.cli.run_circle_main`) and where it makes the
+processes that draw its figures (:func:`figure_pool`). See docs/performance.md, "What the
+command line tunes in its own process".
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import gc
+import multiprocessing
+import os
+import signal
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+
+#: Most processes drawing figures: two take the run's seven figures in ~0.9 s; more cores
+#: would gain little (the slowest figure alone takes ~0.4 s).
+FIGURE_WORKERS = 2
+
+
+def tune_process() -> None:
+    """Tune this process for a command that ends when it is done.
+
+    Freezes the garbage collector at exit (``gc.freeze`` registered with :mod:`atexit`): the
+    interpreter's final collection would otherwise visit every object of numpy, Pinocchio and
+    matplotlib only to find them alive (~0.3 s of a 2 s run). Nothing else is tuned (glibc's
+    malloc thresholds and numpy's huge-page advice measured no gain on a command's sizes).
+    Calling it again does nothing more.
+    """
+    atexit.unregister(gc.freeze)  # registered once, however often the command runs
+    atexit.register(gc.freeze)
+
+
+def _figure_worker() -> None:
+    """Initializer of a figure process: Ctrl-C belongs to the command (it cancels the figures
+    and shuts the pool down), so the process ignores SIGINT, which a terminal sends to the
+    whole process group; and it imports matplotlib now, while the command computes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure  # noqa: F401
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def figure_pool(workers: int | None = None) -> Iterator[ProcessPoolExecutor | None]:
+    """Processes to draw figures in (``executor=`` of :func:`hydromanip.viz.plots.write_figures`),
+    started at once so that they import matplotlib while the command computes.
+
+    Args:
+        workers: How many (default: the cores, at most :data:`FIGURE_WORKERS`); below 2, None
+            is yielded and the figures are drawn in this process.
+
+    Yields:
+        The executor, shut down when the block ends (the figures not started are cancelled and
+        the processes waited for): none outlives the block.
+    """
+    workers = min(FIGURE_WORKERS, _cores()) if workers is None else workers
+    if workers < 2:
+        yield None
+        return
+    # fork where there is one: the workers start with what this process imported, in ~ms.
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else None)
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_figure_worker)
+    try:
+        pool.submit(os.getpid)  # the first task starts the processes
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
