@@ -61,7 +61,7 @@ QUICK = ["--laps", "1", "--rate", "50"]
 def _no_figures(monkeypatch):
     """The figures take seconds; they are tested in test_plots.py. A stub writes one file."""
 
-    def fake(columns, out_dir, table2=None):
+    def fake(columns, out_dir, table2=None, executor=None):
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "power.png").write_bytes(b"\x89PNG\r\n\x1a\nnew")
@@ -808,7 +808,7 @@ def previous_run(tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("previous") / "results"
     mp = pytest.MonkeyPatch()
-    mp.setattr("hydromanip.viz.plots.write_figures", lambda cols, d, table2=None: (
+    mp.setattr("hydromanip.viz.plots.write_figures", lambda cols, d, table2=None, executor=None: (
         Path(d).mkdir(parents=True, exist_ok=True), (Path(d) / "power.png").write_bytes(b"old"),
     ))  # fmt: skip
     try:

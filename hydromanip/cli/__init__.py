@@ -8,7 +8,6 @@ import sys
 import warnings
 from pathlib import Path
 
-from hydromanip.cli._process import tune_process
 from hydromanip.errors import HydromanipError, one_line
 
 DEFAULT_OUT = Path("results/circle")
@@ -579,7 +578,6 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def _dispatch(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
-    tune_process()
     args = parser.parse_args(argv)
     try:
         with warnings.catch_warnings():

@@ -1,17 +1,16 @@
 """What the command line does with its own process and the processes it starts.
 
-The library leaves its host process as it found it; the command line owns its process, so
-this is the one place where it tunes it (:func:`tune_process`, called first by
-:func:`hydromanip.cli.main` and :func:`hydromanip.cli.run_circle_main`) and where it makes the
-processes that draw its figures (:func:`figure_pool`). See docs/performance.md, "What the
-command line tunes in its own process".
+The library leaves its host process as it found it. The command line owns its process; this is
+the one place where it would tune it, and where it makes the processes that draw its figures
+(:func:`figure_pool`). It tunes nothing else: freezing the garbage collector at exit, glibc's
+malloc thresholds and numpy's huge-page advice were measured and gain nothing worth their
+obscurity at a command's sizes (see docs/performance.md, "What the command line tunes in its
+own process").
 """
 
 from __future__ import annotations
 
-import atexit
 import contextlib
-import gc
 import multiprocessing
 import os
 import signal
@@ -21,19 +20,6 @@ from concurrent.futures import ProcessPoolExecutor
 #: Most processes drawing figures: two take the run's seven figures in ~0.9 s; more cores
 #: would gain little (the slowest figure alone takes ~0.4 s).
 FIGURE_WORKERS = 2
-
-
-def tune_process() -> None:
-    """Tune this process for a command that ends when it is done.
-
-    Freezes the garbage collector at exit (``gc.freeze`` registered with :mod:`atexit`): the
-    interpreter's final collection would otherwise visit every object of numpy, Pinocchio and
-    matplotlib only to find them alive (~0.3 s of a 2 s run). Nothing else is tuned (glibc's
-    malloc thresholds and numpy's huge-page advice measured no gain on a command's sizes).
-    Calling it again does nothing more.
-    """
-    atexit.unregister(gc.freeze)  # registered once, however often the command runs
-    atexit.register(gc.freeze)
 
 
 def _figure_worker() -> None:
