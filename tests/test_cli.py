@@ -260,17 +260,18 @@ def test_bad_option_value_exits_2_with_one_line_and_no_output(tmp_path, argv, na
 
 
 QUICK = ["--laps", "1", "--rate", "50", "--no-viewer"]
-#: Ctrl-C (SIGINT to the whole process group, as a terminal sends it) once the figures are
-#: being drawn in their processes and summary.json is written.
+#: Ctrl-C (SIGINT to the whole process group, as a terminal sends it) while a figure process
+#: draws the first figure.
 CTRL_C_WHILE_DRAWING = """
 import os, signal, sys, time
-import hydromanip.io.output as output
-write_json = output.write_json
-def write_json_then_ctrl_c(*args, **kwargs):
-    write_json(*args, **kwargs)
-    os.killpg(0, signal.SIGINT)
-    time.sleep(30)
-output.write_json = write_json_then_ctrl_c
+import hydromanip.viz.plots as plots
+write_one = plots._write_one
+def write_one_then_ctrl_c(name, *args):
+    if name == plots._BY_COST[0]:
+        os.killpg(0, signal.SIGINT)
+        time.sleep(1.0)
+    return write_one(name, *args)
+plots._write_one = write_one_then_ctrl_c
 from hydromanip.cli import run_circle_main
 sys.exit(run_circle_main(sys.argv[1:]))
 """
