@@ -40,22 +40,17 @@ def workspace_map(args: argparse.Namespace) -> int:
     from hydromanip.studies.workspace_map import format_summary
     from hydromanip.studies.workspace_map import workspace_map as compute
     from hydromanip.viz.map_plots import write_figures
-    from hydromanip.viz.plots import FigureWriter
 
     check_writable(args.out)
-    # Forked first: matplotlib imports there while the map is computed, and the heatmaps are
-    # drawn there (and in a second process forked then) while this process writes map.npz.
-    with FigureWriter(draw=write_figures) as drawing:
-        arm, _ = load_arm(args)
-        t0 = time.perf_counter()
-        wmap = compute(
-            arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
-        )
-        t1 = time.perf_counter()
-        out = Path(args.out)
-        with drawing.writing(wmap, out):
-            write_npz(wmap, out / "map.npz")
-        figures = drawing.written
+    arm, _ = load_arm(args)
+    t0 = time.perf_counter()
+    wmap = compute(
+        arm, args.grid, args.n, y=args.y, near=args.near_singular, progress=not args.quiet
+    )
+    t1 = time.perf_counter()
+    out = Path(args.out)
+    write_npz(wmap, out / "map.npz")
+    figures = write_figures(wmap, out)
     t2 = time.perf_counter()
     wmap.info["seconds"] = {"compute": round(t1 - t0, 3), "write": round(t2 - t1, 3)}
     write_summary(wmap, out / "map.json")

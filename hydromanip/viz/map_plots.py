@@ -1,6 +1,5 @@
 """Heatmaps of a workspace map (``map_*.png``): matplotlib Figure objects on the Agg canvas, no
-pyplot. matplotlib is imported where a figure is drawn (the drawing process of
-:class:`hydromanip.viz.plots.FigureWriter`), not when this module is."""
+pyplot. matplotlib is imported when the figures are drawn, not when this module is."""
 
 from __future__ import annotations
 
@@ -11,7 +10,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hydromanip.io.output import atomic_path
-from hydromanip.viz.plots import draw_in_turns
 
 if TYPE_CHECKING:
     from hydromanip.studies.workspace_map import WorkspaceMap
@@ -41,8 +39,7 @@ FIGURES = (
 def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800) -> list[Path]:
     """PNG heatmaps of :data:`FIGURES` with the near-singular region hatched and cylinder
     stroke limits outlined (matplotlib Figure objects, Agg; no pyplot), in the order of
-    :data:`FIGURES`; drawn by :func:`hydromanip.viz.plots.draw_in_turns` (in two processes inside
-    a :class:`hydromanip.viz.plots.FigureWriter`)."""
+    :data:`FIGURES`, drawn in this process."""
     out_dir = Path(out_dir)
     xa, ya, xl, yl, idx = _slice2d(wmap)
     step = [max(1, math.ceil(len(v) / max_pixels)) for v in (xa, ya)]
@@ -99,5 +96,4 @@ def write_figures(wmap: WorkspaceMap, out_dir: str | Path, max_pixels: int = 800
             fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1})
         return path
 
-    done = draw_in_turns(list(specs), heatmap, out_dir)
-    return [done[name] for name in specs]
+    return [heatmap(name) for name in specs]
