@@ -1,6 +1,7 @@
 """Benchmark of the analysis of the paper's arm: samples/s of each stage and of the whole, for
-N = 10^3 .. 10^6 samples, against (a) the straightforward per-sample loop over Pinocchio and
-numpy and (b) roboticstoolbox-python where it is installed (``pip install -e ".[bench]"``).
+N = 10^3 .. 10^6 samples, against (a) the straightforward per-sample loop over Pinocchio (the
+arm's "pinocchio" backend) and (b) roboticstoolbox-python where it is installed
+(``pip install -e ".[bench]"``).
 
     python scripts/bench.py [--sizes 1e3,1e4,1e5,1e6] [--repeats 5] [--json FILE] [--quick]
 
@@ -43,6 +44,12 @@ from hydromanip.physics.hydraulics import (  # noqa: E402
     power_pressure,
 )
 from hydromanip.physics.kinematics import evaluate  # noqa: E402
+from hydromanip.physics.measures import (  # noqa: E402
+    ellipsoid_measures,
+    measures_from_singular_values,
+    rank_rtol,
+    singular_values_and_det,
+)
 from hydromanip.physics.trajectory import Circle, track  # noqa: E402
 from hydromanip.studies import correlation as analysis  # noqa: E402
 from hydromanip.studies import pipeline  # noqa: E402
@@ -123,9 +130,14 @@ def fast_stages(arm, circle, traj, repeats: int, analysis_max: int) -> dict:
         return K_L, K
 
     out["hydraulics"], (K_L, K) = timed(hyd, repeats)
-    out["measures"], _ = timed(
-        lambda: (pipeline._jacobian_measures(kin.J), pipeline._power_measures(K_L, K)), repeats
-    )
+
+    def measures():  # as the pipeline: J's singular values once for both of its ellipsoids
+        s, _ = singular_values_and_det(kin.J)
+        rtol = rank_rtol(kin.J.shape)
+        J = [measures_from_singular_values(s, kind, rtol) for kind in ("velocity", "force")]
+        return J, ellipsoid_measures(K_L), ellipsoid_measures(K)
+
+    out["measures"], _ = timed(measures, repeats)
     out["whole"], result = timed(lambda: pipeline.analyse_trajectory(arm, circle, traj), repeats)
     cols = result.columns()
     m = min(len(q), analysis_max)
@@ -301,6 +313,7 @@ def main(argv=None) -> int:
         f"{1e6 * t_track / n_track:.2f} us/sample"
     )
 
+    reference = dataclasses.replace(arm, backend="pinocchio")
     results = {}
     for n in sizes:
         traj = trajectory_of(arm, lap, circle_t, n)
@@ -314,7 +327,7 @@ def main(argv=None) -> int:
         nl = min(n, int(args.loop_max))
         sub = trajectory_of(arm, lap, circle_t, nl)
         t_loop, ref = timed(
-            lambda sub=sub: pipeline.analyse_trajectory(arm, circle_t, sub, method="loop"), 1
+            lambda sub=sub: pipeline.analyse_trajectory(reference, circle_t, sub), 1
         )
         fast_sub = pipeline.analyse_trajectory(arm, circle_t, sub)
         entry["loop"] = {

@@ -1,11 +1,11 @@
-"""Time ``analyse()`` against the old per-lag direct method: ``python scripts/bench_analysis.py``.
+"""Time ``analyse()`` against the per-lag direct method: ``python scripts/bench_analysis.py``.
 
 4000 samples (8 s at the paper's 500 Hz) and 24 measure columns (smooth, noisy and spiky,
 like condition numbers near a singularity), the default 2 s windows, 1 s steps and 0.5 s
 lags: window 1000, 7 windows, 501 lags. The baseline is ``analyse()`` with the eq. 24
-windowed cross-correlation replaced by the previous implementation, one vectorised Pearson
-pass per lag (kept verbatim below). ``--old-module path/to/analysis.py`` also times the
-``analyse()`` of a whole other version of the module (e.g. one from ``git show``).
+windowed cross-correlation replaced by one vectorised two-pass Pearson per lag (below).
+``--old-module path/to/correlation.py`` also times the ``analyse()`` of a whole other version
+of the module (e.g. one from ``git show``).
 
 Prints the median wall time of 5 runs after a warm-up (and the process CPU time, which is
 less disturbed by other load), the ratio and the largest difference of any reported number.
@@ -18,7 +18,7 @@ import importlib.util
 import statistics
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from unittest import mock
 
 import numpy as np
@@ -30,7 +30,7 @@ MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
 
 
 def direct_pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The previous ``_pearson``: eq. 24 at lag 0 along the last axis."""
+    """Eq. 24 at lag 0 along the last axis, two passes."""
     ac = a - a.mean(axis=-1, keepdims=True)
     bc = b - b.mean(axis=-1, keepdims=True)
     num = np.mean(ac * bc, axis=-1)
@@ -39,21 +39,14 @@ def direct_pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.clip(np.divide(num, den, out=np.zeros_like(num), where=ok), -1.0, 1.0)
 
 
-def direct_lagged(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
-    """The previous ``_lagged``: one Pearson pass over all windows per lag."""
+def direct_lagged_cc(a: np.ndarray, b: np.ndarray, max_lag: int) -> np.ndarray:
+    """``_lagged_cc`` lag by lag: one Pearson pass over the rows of ``a`` per lag."""
     lags, n = np.arange(-max_lag, max_lag + 1), a.shape[-1]
-    cc = np.empty((*a.shape[:-1], lags.size))
+    cc = np.empty((len(a), lags.size))
     for k, tau in enumerate(lags):
         i0, i1 = max(0, -tau), n - max(0, tau)  # pairs (a_i, b_{i+tau}), i0 <= i < i1
-        cc[..., k] = direct_pearson(a[..., i0:i1], b[..., i0 + tau : i1 + tau])
-    return lags, cc
-
-
-def direct_lagged_blocks(
-    a: np.ndarray, ia: tuple[np.ndarray, ...], b: np.ndarray, ib: np.ndarray, max_lag: int
-) -> Iterator[tuple[slice, np.ndarray]]:
-    """The old per-lag loop behind the new batched interface of ``correlation_table``."""
-    yield slice(None), direct_lagged(a[ia], b[ib], max_lag)[1]
+        cc[:, k] = direct_pearson(a[:, i0:i1], b[i0 + tau : i1 + tau])
+    return cc
 
 
 def signals(n: int, n_columns: int, seed: int = 0) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -116,10 +109,10 @@ def main(argv: list[str] | None = None) -> int:
         return analysis.analyse(columns, power, RATE)
 
     def old() -> dict:
-        with mock.patch.object(analysis, "_lagged_blocks", direct_lagged_blocks):
+        with mock.patch.object(analysis, "_lagged_cc", direct_lagged_cc):
             return analysis.analyse(columns, power, RATE)
 
-    runs = {"old (per-lag direct)": old, "new (FFT, batched)": new}
+    runs = {"old (per-lag direct)": old, "new (all lags at once)": new}
     if args.old_module:
         other = load_module(args.old_module)
         runs[f"{args.old_module}"] = lambda: other.analyse(columns, power, RATE)
@@ -135,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         assert len(out) == len(reference)
         diff = max((abs(x - y) for x, y in zip(out, reference, strict=True)), default=0.0)
         print(f"  {name:24s} {wall * 1e3:8.1f} ms  (CPU {cpu * 1e3:7.1f} ms)  max diff {diff:.1e}")
-    (t_old, c_old), (t_new, c_new) = times["old (per-lag direct)"], times["new (FFT, batched)"]
+    (t_old, c_old), (t_new, c_new) = times["old (per-lag direct)"], times["new (all lags at once)"]
     print(f"  speed-up {t_old / t_new:.1f}x (CPU {c_old / c_new:.1f}x)")
     return 0
 

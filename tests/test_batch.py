@@ -16,7 +16,6 @@ from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 from hydromanip.physics import measures as ms
-from hydromanip.physics._trig import cos_sin
 from hydromanip.physics.batch import Chain
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities
 from hydromanip.physics.hydraulics import hydraulics, power_maps, power_pressure
@@ -53,6 +52,12 @@ def arm():
     return build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
 
 
+@pytest.fixture(scope="module")
+def reference(arm):
+    """The same arm on the Pinocchio backend: one Pinocchio call per sample (the oracle)."""
+    return dataclasses.replace(arm, backend="pinocchio")
+
+
 def _configurations(arm, n, seed):
     """Random configurations: half inside the joint limits, half anywhere in [-pi, pi], and
     near-singular ones (the elbow straight, q3 ~ 0 or pi; the wrist over the base axis)."""
@@ -75,10 +80,10 @@ def _configurations(arm, n, seed):
 
 
 @pytest.mark.parametrize("rows", [(0, 1, 2), (0, 2), (0, 1, 2, 3, 4, 5)])
-def test_batch_kinematics_equals_pinocchio_loop(arm, rows):
+def test_batch_kinematics_equals_pinocchio_loop(arm, reference, rows):
     q = _configurations(arm, 4000, 1)
-    ref = evaluate(arm, q, rows, method="loop")
-    fast = evaluate(arm, q, rows, method="batch", chunk=999)
+    ref = evaluate(reference, q, rows)
+    fast = evaluate(arm, q, rows, chunk=999)
     for field in ("x", "J", "L", "D", "base", "rod"):
         a, b = getattr(fast, field), getattr(ref, field)
         scale = np.abs(b).max()
@@ -86,13 +91,10 @@ def test_batch_kinematics_equals_pinocchio_loop(arm, rows):
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=RTOL * scale, err_msg=field)
 
 
-def test_structural_zeros_are_written_exactly(arm):
-    """The buffers of the fast path are not zero-filled: the entries that are 0 by the paper's
-    arm's structure (off-diagonal moment arms, K_L and K off the diagonal, the J entry of the
-    base joint along z) must be written as exact zeros, also into reused memory."""
+def test_structural_zeros_are_exact(arm):
+    """The entries that are 0 by the paper's arm's structure (off-diagonal moment arms, K_L and
+    K off the diagonal, the J entry of the base joint along z) come out as exact zeros."""
     q = _configurations(arm, 3000, 12)
-    garbage = np.full((3000, 3, 3), np.nan)  # freed just before: the next buffers may reuse it
-    del garbage
     kin = evaluate(arm, q, chunk=1000)
     off = ~np.eye(3, dtype=bool)
     assert not np.any(kin.D[:, off]) and np.isfinite(kin.D).all()
@@ -179,22 +181,6 @@ def test_chain_equals_pinocchio_on_every_joint_type():
         np.testing.assert_allclose(mine, grad, rtol=0, atol=1e-13)
 
 
-@pytest.mark.parametrize(
-    "centre, half_width",
-    [(0.0, np.pi), (0.0, 50.0), (0.0, 1e-8), (np.pi / 2, 1e-6), (np.pi, 1e-6), (0.0, 1e4)],
-    ids=["one-turn", "many-turns", "near-0", "near-pi/2", "near-pi", "far"],
-)
-def test_half_angle_cos_sin_are_within_an_ulp_of_numpys(centre, half_width):
-    """cos_sin (tan of the half angle) against numpy's libm cos and sin: 1 ulp of 1
-    (2.2e-16) absolute everywhere, and the sine to 4e-16 relative where it nears 0."""
-    x = centre + np.random.default_rng(5).uniform(-half_width, half_width, 100_000)
-    c, s = cos_sin(x)
-    assert np.abs(c - np.cos(x)).max() <= 2.3e-16
-    assert np.abs(s - np.sin(x)).max() <= 2.3e-16
-    nz = np.sin(x) != 0
-    assert (np.abs(s - np.sin(x))[nz] / np.abs(np.sin(x))[nz]).max() < 4e-16
-
-
 def _branched_model():
     """A tree: j0 -> j1, then two branches off j1 (j2 revolute-unaligned; j3 prismatic -> j4)."""
     rng = np.random.default_rng(7)
@@ -259,11 +245,11 @@ def test_length_gradient_in_the_common_frame_equals_pinocchio(pins):
 # --- dynamics -----------------------------------------------------------------------------
 
 
-def test_batch_rnea_equals_pinocchio_loop(arm):
+def test_batch_rnea_equals_pinocchio_loop(arm, reference):
     rng = np.random.default_rng(5)
     q = _configurations(arm, 3000, 5)
     dq, ddq = rng.normal(size=q.shape), rng.normal(size=q.shape) * 10
-    ref = joint_torques(arm, q, dq, ddq, method="loop")
+    ref = joint_torques(reference, q, dq, ddq)
     for threads in (1, 2):
         fast = joint_torques(arm, q, dq, ddq, threads=threads, chunk=1000)
         assert_same(fast, ref, f"tau threads={threads}")
@@ -272,7 +258,7 @@ def test_batch_rnea_equals_pinocchio_loop(arm):
 def test_diagonal_force_solve_equals_lu_solve(arm):
     q = _configurations(arm, 2000, 6)
     rng = np.random.default_rng(6)
-    D = evaluate(arm, q, method="batch").D
+    D = evaluate(arm, q).D
     assert not np.any(D[:, [0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]])  # exactly diagonal
     tau = rng.normal(size=(len(q), 3)) * 100
     ref = np.linalg.solve(np.swapaxes(np.array(D), 1, 2), tau[..., None])[..., 0]
@@ -320,7 +306,7 @@ def test_closed_form_singular_values_equal_svd():
     M = _matrices(100000, 7)
     ref = np.linalg.svd(M, compute_uv=False)
     s, det = ms.singular_values_and_det(M, chunk=7000)
-    _, _, ok = ms._closed_form_3x3([[M[:, i, j] for j in range(3)] for i in range(3)])
+    _, _, ok = ms._closed_form_3x3(M)
     assert 0.05 < ok.mean() < 0.95  # both paths are exercised
     # where the closed form is used it is as exact as the SVD; elsewhere it is the SVD
     assert_same(s, ref, "singular values", rtol=1e-12)
@@ -329,17 +315,30 @@ def test_closed_form_singular_values_equal_svd():
         assert_same(det, np.linalg.det(M), "det")
 
 
-def test_fast_measures_equal_svd_measures():
+def test_measures_equal_those_of_the_svd():
+    """The measures from the closed forms equal those from numpy's SVD by the formulas of
+    docs/physics.md §9.3 written out here (1e-12: the singular values agree to ~1e-13)."""
     M = _matrices(50000, 8)
-    s = ms.singular_values_fast(M)
+    sv = np.linalg.svd(M, compute_uv=False)
+    singular = sv[:, 2] <= 3 * np.finfo(float).eps * sv[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        iso = np.where(singular, 0.0, sv[:, 2] / sv[:, 0])
+        w = np.prod(sv, axis=1)
+        ref = {
+            "isotropy": iso,
+            "condition": np.where(singular, np.inf, sv[:, 0] / sv[:, 2]),
+            "eccentricity": np.sqrt(1 - iso**2),
+            "velocity": np.where(singular, 0.0, 4 / 3 * np.pi * w),
+            "force": np.where(singular, np.inf, 4 / 3 * np.pi / w),
+        }
     for kind in ("velocity", "force"):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            fast = ms.ellipsoid_measures_fast(s, (3, 3), kind)
-        ref = ms.ellipsoid_measures(M, kind)
-        np.testing.assert_array_equal(fast.singular, ref.singular)
-        for name in ("yoshikawa", "condition", "isotropy", "eccentricity"):
-            assert_same(getattr(fast, name), getattr(ref, name), f"{kind} {name}")
+            fast = ms.ellipsoid_measures(M, kind)
+        np.testing.assert_array_equal(fast.singular, singular)
+        assert_same(fast.yoshikawa, ref[kind], f"{kind} yoshikawa")
+        for name in ("condition", "isotropy", "eccentricity"):
+            assert_same(getattr(fast, name), ref[name], f"{kind} {name}")
 
 
 def test_diagonal_and_general_shapes_take_exact_paths():
@@ -353,14 +352,14 @@ def test_diagonal_and_general_shapes_take_exact_paths():
     np.testing.assert_array_equal(det, d[:, 0] * d[:, 1] * d[:, 2])
     for shape in [(2, 2), (4, 4), (3, 6), (6, 3)]:
         G = rng.normal(size=(200, *shape))
-        np.testing.assert_array_equal(ms.singular_values_fast(G), ms.singular_values(G))
+        np.testing.assert_array_equal(ms.singular_values(G), np.linalg.svd(G, compute_uv=False))
 
 
-def test_fast_singular_values_reject_non_finite_input():
+def test_singular_values_reject_non_finite_input():
     M = np.ones((10, 3, 3))
     M[4, 1, 1] = np.nan
     with pytest.raises(ms.InputError, match="index 4"):
-        ms.singular_values_fast(M)
+        ms.singular_values(M)
 
 
 # --- the whole pipeline -------------------------------------------------------------------
@@ -391,21 +390,21 @@ def _compare_results(fast, ref):
     assert fast.feasibility.keys() == ref.feasibility.keys()
 
 
-def test_fast_pipeline_equals_straightforward_on_the_default_circle(arm):
+def test_fast_pipeline_equals_straightforward_on_the_default_circle(arm, reference):
     circle = Circle(laps=1, rate=250.0)
     traj = track(arm, circle)
     _compare_results(
         analyse_trajectory(arm, circle, traj),
-        analyse_trajectory(arm, circle, traj, method="loop"),
+        analyse_trajectory(reference, circle, traj),
     )
 
 
-def test_fast_pipeline_equals_straightforward_on_random_near_singular_samples(arm):
+def test_fast_pipeline_equals_straightforward_on_random_near_singular_samples(arm, reference):
     rng = np.random.default_rng(10)
     q = _configurations(arm, 4000, 11)
     # keep away from dead points of the cylinders (dL/dq = 0, outside the joint limits by
     # design): there F = tau / dL/dq amplifies the last bit of dL/dq without bound
-    D = evaluate(arm, q, method="loop").D[:, [0, 1, 2], [0, 1, 2]]
+    D = evaluate(reference, q).D[:, [0, 1, 2], [0, 1, 2]]
     q = q[(np.abs(D) > 1e-2 * np.abs(D).max(axis=0)).all(axis=1)][:3000]
     dq = rng.normal(size=q.shape) * 0.5
     # the arm at rest in some samples: the direction rule at v = 0. (One joint at rest while
@@ -421,7 +420,7 @@ def test_fast_pipeline_equals_straightforward_on_random_near_singular_samples(ar
     circle = Circle()
     for variant in ("supply", "chamber"):
         fast = analyse_trajectory(arm, circle, traj, variant)
-        ref = analyse_trajectory(arm, circle, traj, variant, method="loop")
+        ref = analyse_trajectory(reference, circle, traj, variant)
         assert fast.measures["mve"].singular.any() or (fast.measures["mve"].condition > 1e6).any()
         _compare_results(fast, ref)
 
@@ -433,11 +432,11 @@ def test_payload_and_chunking_leave_the_fast_pipeline_equal(arm):
     traj = dataclasses.replace(traj, ddq=traj.ddq * 3)
     _compare_results(
         analyse_trajectory(heavy, circle, traj),
-        analyse_trajectory(heavy, circle, traj, method="loop"),
+        analyse_trajectory(dataclasses.replace(heavy, backend="pinocchio"), circle, traj),
     )
 
 
-def test_multithreaded_rnea_of_a_long_trajectory_equals_the_loop(arm):
+def test_multithreaded_rnea_of_a_long_trajectory_equals_the_loop(arm, reference):
     """From PARALLEL_FROM samples on the RNEA runs on all cores: bit-identical."""
     from hydromanip.physics.dynamics import PARALLEL_FROM
 
@@ -455,33 +454,6 @@ def test_multithreaded_rnea_of_a_long_trajectory_equals_the_loop(arm):
         damped=None if lap.damped is None else lap.damped[idx],
     )
     fast = analyse_trajectory(arm, circle, traj)
-    tau = joint_torques(arm, traj.q, traj.dq, traj.ddq, method="loop")
+    tau = joint_torques(reference, traj.q, traj.dq, traj.ddq)
     np.testing.assert_array_equal(fast.tau, tau)
-    assert_same(fast.F, actuator_forces(evaluate(arm, traj.q, method="loop").D, tau), "F")
-
-
-@pytest.mark.parametrize(
-    ("env", "expected"),
-    [({}, False), ({"NUMPY_MADVISE_HUGEPAGE": "1"}, True), ({"HYDROMANIP_NO_MALLOPT": "1"}, True)],
-)
-def test_tune_malloc_turns_numpys_hugepage_advice_off_unless_told_otherwise(env, expected):
-    """In a fresh process (the tuning is once per process): numpy's madvise(HUGEPAGE) is off
-    after tune_malloc, unless the user set NUMPY_MADVISE_HUGEPAGE or HYDROMANIP_NO_MALLOPT."""
-    import os
-    import subprocess
-    import sys
-
-    code = (
-        "import numpy as np; from hydromanip.physics.batch import tune_malloc; tune_malloc(); "
-        "core = getattr(np, '_core', None) or np.core; "
-        "print(core.multiarray._get_madvise_hugepage())"
-    )
-    clean = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("NUMPY_MADVISE_HUGEPAGE", "HYDROMANIP_NO_MALLOPT")
-    }
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=clean | env, capture_output=True, text=True, check=True
-    )
-    assert out.stdout.strip() == str(expected)
+    assert_same(fast.F, actuator_forces(evaluate(reference, traj.q).D, tau), "F")

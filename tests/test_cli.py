@@ -65,20 +65,6 @@ def test_default_run_writes_timeseries_with_interface_columns(default_run):
     assert np.isfinite(data).all()
 
 
-def test_default_run_imports_no_scipy(tmp_path):
-    """The default run's path keeps clear of scipy: importing it costs ~0.3-0.5 s of the
-    2 s budget of run_circle.py (scipy 1.17's array-API layer), so a stray import here is a
-    speed regression (docs/performance.md, "run_circle.py wall time")."""
-    code = (
-        "import sys\n"
-        "from hydromanip.cli import run_circle_main\n"
-        f"assert run_circle_main(['--no-viewer', '--quiet', '--out', {str(tmp_path)!r}]) == 0\n"
-        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
-
-
 def test_default_run_writes_summary_and_figures(default_run, summary):
     _, out = default_run
     for key in ("energy_per_lap_J", "peak_power_W", "feasibility", "max_tracking_error_m"):

@@ -27,8 +27,9 @@ from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 from hydromanip.physics.hydraulics import chamber_pressures, hydraulics, motion_direction
 from hydromanip.physics.measures import (
     ellipsoid_measures,
-    ellipsoid_measures_fast,
-    singular_values_fast,
+    measures_from_singular_values,
+    rank_rtol,
+    singular_values,
     unit_ball_volume,
 )
 
@@ -166,22 +167,23 @@ def test_measures_identities_hold_or_are_flagged(M):
 @settings(max_examples=150, deadline=None)
 @given(batches())
 def test_fast_measures_of_the_pipeline_hold_or_are_flagged(M):
-    """The pipeline's path: closed-form singular values where exact, then the measures."""
+    """The pipeline's path: the singular values once (closed forms where exact), then the
+    measures of both kinds from them."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        s = singular_values_fast(M)
+        s = singular_values(M)
         for kind in ("velocity", "force"):
-            meas = ellipsoid_measures_fast(s, M.shape[1:], kind)
+            meas = measures_from_singular_values(s, kind, rank_rtol(M.shape))
             _check_measures(meas, tol=1e-9)
     assert np.all(np.diff(s, axis=1) <= 0) and np.all(s >= 0)
 
 
-def test_fast_singular_values_of_a_huge_4x4_matrix_do_not_warn():
+def test_singular_values_of_a_huge_4x4_matrix_do_not_warn():
     """Found by the test above: numpy's det overflowed with a warning here (now fixed)."""
     M = np.random.default_rng(0).standard_normal((1, 4, 4)) * 1e134
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        s = singular_values_fast(M)
+        s = singular_values(M)
     assert np.isfinite(s).all()
 
 

@@ -4,6 +4,7 @@ put the end effector on the grid, and the command writes its files."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -45,7 +46,7 @@ def _pump(arm, J, D, e):
 
 def test_joint_map_equals_straightforward_measures(arm, jmap):
     q = _grid_q(arm, jmap)
-    kin = evaluate(arm, q, method="loop")
+    kin = evaluate(dataclasses.replace(arm, backend="pinocchio"), q)
     s = np.linalg.svd(kin.J, compute_uv=False)
     f = {k: v.ravel() for k, v in jmap.fields.items()}
     np.testing.assert_allclose(f["mve_isotropy"], s[:, 2] / s[:, 0], rtol=F32)
@@ -69,7 +70,7 @@ def test_pump_power_per_unit_speed_equals_hydraulics(arm, jmap):
     """Worst direction: no sampled direction needs more, and the optimal inlet choice's
     direction needs exactly that; mean: a 4000-point Fibonacci sphere average."""
     q = _grid_q(arm, jmap)[::7]
-    kin = evaluate(arm, q, method="loop")
+    kin = evaluate(dataclasses.replace(arm, backend="pinocchio"), q)
     worst = jmap.fields["pump_worst"].ravel()[::7]
     mean = jmap.fields["pump_mean"].ravel()[::7]
     m = 4000
@@ -118,7 +119,7 @@ def test_xz_fields_equal_the_joint_space_evaluation(arm):
     wmap = wm.xz_map(arm, n=30 * 30)
     reach = wmap.reachable
     q = wmap.q[:, reach].T.astype(float)
-    kin = evaluate(arm, q, method="loop")
+    kin = evaluate(dataclasses.replace(arm, backend="pinocchio"), q)
     s = np.linalg.svd(kin.J, compute_uv=False)
     # q was rounded to float32 before this check: the measures move by ~1e-7 relative
     np.testing.assert_allclose(wmap.fields["mve_isotropy"][reach], s[:, 2] / s[:, 0], rtol=1e-5)

@@ -336,22 +336,27 @@ def test_as_columns_uses_prefix_and_leaves_out_singular():
 
 @pytest.mark.parametrize("family", FAMILIES)
 @pytest.mark.parametrize("shape", SHAPES)
-def test_velocity_and_force_measures_in_one_pass_equal_the_svd_path(family, shape):
-    """The one-pass pair equals :func:`ellipsoid_measures` of each kind (the SVD, logs for the
-    volumes) to 1e-12 relative, with singular flags exact; extreme scales (1e-200, 1e150)
-    take the logarithmic path for the unsafe products."""
-    from hydromanip.physics.measures import velocity_and_force_measures_fast
-
+def test_volumes_at_extreme_scales_equal_the_logarithmic_formula_without_warnings(family, shape):
+    """The volumes c_k prod(sigma_i) and c_k / prod(sigma_i) equal exp(log c_k +- sum log
+    sigma_i) (which cannot over- or underflow on the way) to 1e-12 relative where that is a
+    float (~k log-roundings of |log sigma| <= 700), 0 or inf beyond, with no warning, also at
+    singular samples whose smallest singular value is exactly 0 (rank-deficient family)."""
     rng = np.random.default_rng(11)
     for scale in (1.0, 1e-200, 1e150):
         M = _family(family, shape, rng, N=64) * scale
-        s = singular_values(M)
-        pair = _no_warnings(velocity_and_force_measures_fast, s, shape)
-        for kind, fast in zip(("velocity", "force"), pair, strict=True):
-            ref = ellipsoid_measures(M, kind)
-            np.testing.assert_array_equal(fast.singular, ref.singular)
-            for name in ("yoshikawa", "condition", "isotropy", "eccentricity"):
-                a, b = getattr(fast, name), getattr(ref, name)
-                np.testing.assert_array_equal(np.isinf(a), np.isinf(b))
-                fin = np.isfinite(b)
-                np.testing.assert_allclose(a[fin], b[fin], rtol=1e-12, atol=0, err_msg=name)
+        s = np.linalg.svd(M, compute_uv=False)
+        s[:, -1][s[:, -1] <= max(shape) * np.finfo(float).eps * s[:, 0]] = 0.0  # any LAPACK
+        rtol = max(shape) * np.finfo(float).eps
+        regular = s[:, -1] > rtol * s[:, 0]
+        log_w = np.log(np.where(regular[:, None], s, 1.0)).sum(axis=1)
+        for kind, sign, at_singular in (("velocity", 1, 0.0), ("force", -1, np.inf)):
+            meas = _no_warnings(measures_from_singular_values, s, kind, rtol)
+            np.testing.assert_array_equal(meas.singular, ~regular)
+            with np.errstate(over="ignore", under="ignore"):
+                expected = np.exp(np.log(unit_ball_volume(min(shape))) + sign * log_w)
+            expected[~regular] = at_singular
+            a, b = meas.yoshikawa, expected
+            small, big = regular & (b <= 1e-300), regular & (b >= 1e300)
+            mid = ~(small | big)
+            np.testing.assert_allclose(a[mid], b[mid], rtol=1e-12, atol=0)
+            assert np.all(a[small] <= 1e-299) and np.all(a[big] >= 1e299)  # 0 or inf beyond

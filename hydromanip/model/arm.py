@@ -12,6 +12,10 @@ from hydromanip.errors import ConfigError, FrameNotFoundError, RobotError
 from hydromanip.model.actuators import ActuatorConfig, Circuit, Cylinder, PinPoint, Rotary
 from hydromanip.model.robot import Robot, frame_id
 
+#: How the physics evaluates an arm: "batch" (numpy over whole batches of samples where the
+#: joint types allow it, Pinocchio's rneaInParallel) or "pinocchio" (one Pinocchio call per
+#: sample: the straightforward reference).
+BACKENDS = ("batch", "pinocchio")
 #: Displacement of a default rotary actuator when the URDF gives no effort limit [m^3/rad].
 FALLBACK_DISPLACEMENT = 1.0e-5
 
@@ -39,6 +43,7 @@ class Arm:
         lower: Lower joint limits [rad or m], shape (nq,); -inf where the URDF gives no range.
         upper: Upper joint limits, shape (nq,); +inf where the URDF gives no range.
         data: Pinocchio scratch data for ``robot.model``, reused by every evaluation.
+        backend: One of :data:`BACKENDS`; both give the same numbers to ~1e-13 relative.
     """
 
     robot: Robot
@@ -55,6 +60,11 @@ class Arm:
     lower: np.ndarray
     upper: np.ndarray
     data: pin.Data
+    backend: str = "batch"
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend {self.backend!r} is not one of {', '.join(BACKENDS)}")
 
     @property
     def model(self) -> pin.Model:
@@ -140,10 +150,13 @@ def _lock_off_chain_joints(robot: Robot) -> pin.Model:
     return pin.buildReducedModel(model, locked, q_ref)
 
 
-def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm:
+def build_arm(
+    robot: Robot, config: ActuatorConfig, payload: float = 0.0, backend: str = "batch"
+) -> Arm:
     """Pair each moving joint of ``robot`` with its actuator from ``config``.
 
-    ``payload`` [kg] is a point mass added at the end-effector frame.
+    ``payload`` [kg] is a point mass added at the end-effector frame; ``backend`` is one of
+    :data:`BACKENDS`.
 
     Joints the file does not name get a nominal rotary actuator (see :func:`_default_rotary`)
     and a warning that their power figures are nominal.
@@ -221,4 +234,5 @@ def build_arm(robot: Robot, config: ActuatorConfig, payload: float = 0.0) -> Arm
         lower=lower,
         upper=upper,
         data=model.createData(),
+        backend=backend,
     )

@@ -22,8 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hydromanip.physics._trig import cos_sin
-
 #: An entry of a batch vector or matrix: a constant or an array over the batch.
 Value = float | np.ndarray
 Vec = list  # [Value, Value, Value]
@@ -230,7 +228,8 @@ class Poses:
             elif jt.kind == "continuous":
                 hit = (q[jt.idx_q], q[jt.idx_q + 1])
             else:
-                hit = cos_sin(q[jt.idx_q])
+                angle = q[jt.idx_q]
+                hit = (np.cos(angle), np.sin(angle))
             self._motion[joint] = hit
         return hit
 
@@ -383,46 +382,3 @@ def point_bias_acceleration(
             ang = [add(s, mul(qd, d)) for s, d in zip(ang, da, strict=True)]
         lin = [add(s, mul(qd, d)) for s, d in zip(lin, dcol, strict=True)]
     return lin + ang if angular else lin
-
-
-_malloc_tuned = False
-
-
-def tune_malloc(threshold: int = 1 << 30) -> None:
-    """Keep freed numpy arrays in the heap for reuse (glibc only; once per process).
-
-    glibc serves blocks of >= 128 KiB by mmap and gives them back on free, and trims the heap
-    top eagerly, so every temporary array of a chunk, and every result array of the next
-    analysis, page-faults anew (fresh memory is written at ~1.6 GB/s on the CI VM, memory in
-    use at ~7 GB/s): the batch evaluators ran ~1.7x slower, and repeated analyses of 10^6
-    samples 5-10 % slower. M_MMAP_THRESHOLD is raised to ``threshold`` bytes and
-    M_TRIM_THRESHOLD to twice that (at most 2 GiB - 1): up to that much freed memory stays
-    with the process for the next arrays.
-
-    numpy asks the kernel to back arrays of >= 4 MB with transparent huge pages; where the
-    kernel compacts memory to find them at the first write (THP defrag "madvise", as on this
-    project's 2-core CI VM) fresh arrays are written at ~0.4 GB/s instead of ~1.6 GB/s, which
-    at 10^6 samples costs ~0.3 us per sample of the analysis. That advice is turned off too,
-    unless NUMPY_MADVISE_HUGEPAGE is set. Set HYDROMANIP_NO_MALLOPT=1 to leave both alone.
-    """
-    global _malloc_tuned
-    if _malloc_tuned:
-        return
-    _malloc_tuned = True
-    import ctypes
-    import os
-    import sys
-
-    if not sys.platform.startswith("linux") or os.environ.get("HYDROMANIP_NO_MALLOPT"):
-        return
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        m_trim_threshold, m_mmap_threshold = -1, -3
-        libc.mallopt(m_mmap_threshold, threshold)
-        libc.mallopt(m_trim_threshold, min(2 * threshold, 2**31 - 1))  # a C int
-    except (OSError, AttributeError):  # not glibc: nothing to tune
-        pass
-    core = getattr(np, "_core", None) or np.core  # numpy 2 or 1
-    set_hugepage = getattr(core.multiarray, "_set_madvise_hugepage", None)
-    if set_hugepage is not None and "NUMPY_MADVISE_HUGEPAGE" not in os.environ:
-        set_hugepage(False)

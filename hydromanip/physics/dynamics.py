@@ -15,8 +15,6 @@ from hydromanip.model.arm import Arm
 CHUNK = 16384
 #: Fewest samples for which the batch RNEA uses more than one thread by default.
 PARALLEL_FROM = 32768
-#: Evaluation methods of :func:`joint_torques`.
-METHODS = ("auto", "batch", "loop")
 
 _pools: dict[int, tuple] = {}
 
@@ -43,30 +41,24 @@ def joint_torques(
     q: np.ndarray,
     dq: np.ndarray,
     ddq: np.ndarray,
-    method: str = "auto",
     threads: int | None = None,
     chunk: int = CHUNK,
 ) -> np.ndarray:
     """Joint torques tau = RNEA(q, dq, ddq) [N m] (or [N] on prismatic joints), shape (N, nv).
 
     Gravity is the model's (-9.81 m/s^2 along z); a payload is part of the model (build_arm).
+    The arm's backend "pinocchio" calls ``pinocchio.rnea`` per sample; "batch" calls
+    ``pinocchio.rneaInParallel`` over chunks (the same algorithm in C++, identical results).
 
     Args:
-        method: "loop" (``pinocchio.rnea`` per sample: the reference) or "batch"/"auto"
-            (``pinocchio.rneaInParallel`` over chunks: the same algorithm in C++, identical
-            results).
-        threads: Threads of the batch method (default :func:`default_threads` from
+        threads: Threads of the batch backend (default :func:`default_threads` from
             PARALLEL_FROM samples on, else 1).
         chunk: Samples per batch call.
     """
-    if method not in METHODS:
-        from hydromanip.errors import ConfigError
-
-        raise ConfigError(f"dynamics method {method!r} is not one of {', '.join(METHODS)}")
     model, data = arm.model, arm.data
     q, dq, ddq = (np.ascontiguousarray(a, float) for a in (q, dq, ddq))
     N = len(q)
-    if method == "loop" or N == 0:
+    if arm.backend == "pinocchio" or N == 0:
         out = np.empty((N, model.nv))
         for k in range(N):
             out[k] = pin.rnea(model, data, q[k], dq[k], ddq[k])
@@ -74,8 +66,8 @@ def joint_torques(
     # below a few chunks the threads cost more to start than they save
     threads = threads or (default_threads() if N >= PARALLEL_FROM else 1)
     pool = _pool(model, threads)
-    # A C-ordered (N, nv) array is, transposed, the column-major (nv, N) matrix Pinocchio
-    # takes: the transposed views go in and out without a copy (~10 % of the RNEA).
+    # rneaInParallel works on (nv, N) column-major matrices, which the transposes of the
+    # C-ordered (N, nv) arrays are: they pass in, and tau out, without a copy.
     tau = np.empty((N, model.nv))
     for sl in chunks(N, chunk):
         pin.rneaInParallel(threads, pool, q[sl].T, dq[sl].T, ddq[sl].T, tau[sl].T)

@@ -10,6 +10,7 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
+from hydromanip._chunks import chunks
 from hydromanip.model.arm import Arm
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -69,16 +70,13 @@ class KinematicsBatch:
 
 #: Samples per chunk of the batch evaluator: the working set stays in cache.
 CHUNK = 16384
-#: Evaluation methods of :func:`evaluate`.
-METHODS = ("auto", "batch", "loop")
 
 _chains: dict[int, tuple] = {}
 
 
 def chain_of(arm: Arm):
-    """The :class:`hydromanip.physics.batch.Chain` of the arm's model (cached), or None if a joint
-    type
-    is not supported by the batch evaluator."""
+    """The :class:`hydromanip.physics.batch.Chain` of the arm's model (cached), or None if a
+    joint type is not supported by the batch evaluator."""
     from hydromanip.physics.batch import Chain, UnsupportedJointError
 
     model = arm.model
@@ -92,35 +90,28 @@ def chain_of(arm: Arm):
     return hit[1]
 
 
-def evaluate(
-    arm: Arm, q: np.ndarray, rows=(0, 1, 2), method: str = "auto", chunk: int = CHUNK
-) -> KinematicsBatch:
+def evaluate(arm: Arm, q: np.ndarray, rows=(0, 1, 2), chunk: int = CHUNK) -> KinematicsBatch:
     """Kinematics at each row of ``q`` (N, nq).
 
     Cylinder length L = |p_rod - p_base| and moment-arm row dL/dq = u^T (J_rod - J_base)[:3],
     u the unit vector from base to rod pin (the generalisation of eq. 23).
 
+    The arm's backend decides how: "batch" evaluates chunks of samples with numpy
+    (:mod:`hydromanip.physics.batch`) where the joint types allow it, "pinocchio" (and
+    "batch" for other joint types) calls Pinocchio once per sample. Both agree to ~1e-15
+    relative.
+
     Args:
         arm: The arm.
         q: Configurations, shape (N, nq).
         rows: Task rows of the LOCAL_WORLD_ALIGNED frame Jacobian.
-        method: "loop" (one Pinocchio call per sample: the reference), "batch" (numpy
-            over chunks of samples, :mod:`hydromanip.physics.batch`) or "auto" (batch where
-            the joint types allow it, else loop). Both agree to ~1e-15 relative.
-        chunk: Samples per chunk of the batch method.
+        chunk: Samples per chunk of the batch evaluator.
     """
-    if method not in METHODS:
-        from hydromanip.errors import ConfigError
-
-        raise ConfigError(f"kinematics method {method!r} is not one of {', '.join(METHODS)}")
-    chain = None if method == "loop" else chain_of(arm)
+    q = np.asarray(q, float)
+    chain = chain_of(arm) if arm.backend == "batch" else None
     if chain is None:
-        if method == "batch":
-            from hydromanip.errors import ConfigError
-
-            raise ConfigError("the batch kinematics does not support this model's joint types")
-        return _evaluate_loop(arm, np.asarray(q, float), rows)
-    return _evaluate_batch(arm, chain, np.asarray(q, float), rows, chunk)
+        return _evaluate_loop(arm, q, rows)
+    return _evaluate_batch(arm, chain, q, rows, chunk)
 
 
 def evaluate_chunk(arm: Arm, chain, qT: np.ndarray, rows=(0, 1, 2), pins: bool = False) -> dict:
@@ -180,25 +171,18 @@ def _evaluate_batch(arm: Arm, chain, q: np.ndarray, rows, chunk: int) -> Kinemat
 
 def _batch_fields(arm: Arm, chain, q: np.ndarray, rows, chunk: int, names) -> dict:
     """The fields ``names`` of :class:`KinematicsBatch` by :func:`evaluate_chunk`."""
-    from hydromanip._chunks import chunks
-    from hydromanip.physics.batch import tune_malloc
-
-    tune_malloc()
     N, n, nv = len(q), arm.n, arm.model.nv
-    shapes = {"x": (3,), "J": (len(rows), nv), "L": (n,), "D": (n, nv), "base": (n, 3)}
-    # Every entry is written once, the constants of the model's structure (such as the zero
-    # off-diagonal moment arms of the paper's arm) too: a zero-filled buffer would be
-    # written twice where it is reused memory (~20 ns per sample at 10^6).
-    buffers = {name: np.empty((*shapes.get(name, (n, 3)), N)) for name in names}
+    shapes = {"x": (3,), "J": (len(rows), nv), "L": (n,), "D": (n, nv)}
+    buffers = {name: np.zeros((*shapes.get(name, (n, 3)), N)) for name in names}
     for sl in chunks(N, chunk):
         k = evaluate_chunk(arm, chain, np.ascontiguousarray(q[sl].T), rows, "base" in names)
         for name, buf in buffers.items():
-            for i, entry in enumerate(k[name]):  # a Value, or a row of Values
+            for i, entry in enumerate(k[name]):  # a Value, a row of Values, or None
                 if isinstance(entry, list):
                     for j, val in enumerate(entry):
                         buf[i, j, sl] = val
-                else:  # None: a rotary actuator has no pins
-                    buf[i, ..., sl] = 0.0 if entry is None else entry
+                elif entry is not None:  # None: a rotary actuator has no pins
+                    buf[i, sl] = entry
     return {name: np.moveaxis(buf, -1, 0) for name, buf in buffers.items()}
 
 

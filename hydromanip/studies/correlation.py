@@ -1,29 +1,34 @@
-"""Correlation of manipulability measures with power (paper section 3.2, eq. 24, Tables 2, 5).
+"""Correlation of manipulability measures with power (paper section 3.2, eq. 24, Tables 2, 5;
+docs/physics.md §11).
 
-Pure numpy. Rule for degenerate data: a part of a signal is "flat" when
-max - min <= 1e-13 * max|x| (it differs only by rounding noise). A flat part gives cc = 0,
-and a flat window gives variance, skewness and excess kurtosis 0 (the last two are 0/0
-there); never NaN and never a warning.
+Rule for degenerate data: a part of a signal is "flat" when max - min <= 1e-13 * max|x| (it
+differs only by rounding noise). A flat part gives cc = 0, Pearson and Spearman None, and a
+flat window gives variance, skewness and excess kurtosis 0 (the last two are 0/0 there);
+never NaN and never a warning.
 
-Eq. 24 is computed for all lags at once (:func:`_lagged_fast`): per window, the cross sums
-sum_i pe_i pc_{i+tau} by zero-padded FFT (or multiplied out for short windows), the sums and
-sums of squares over each overlap from cumulative sums, all of the window centred and scaled
-so the sums are well conditioned, and Pearson per lag from those sums. A first-order bound
-of the rounding error is carried along; a cc whose bound exceeds 2e-13 (a spike or step
-outside the overlap, a very short overlap) is recomputed after trimming the window
-(:func:`_refine`) or directly, so every cc agrees with the direct per-lag Pearson of the
-overlap to 1e-12. Windows of all columns are batched, in blocks of bounded memory.
+Eq. 24 at lag tau is the Pearson coefficient of the overlapping pairs (pe_i, pc_{i+tau}) of a
+window. All lags of a window come from sums over each overlap: the cross sums
+sum_i pe_i pc_{i+tau} by ``numpy.correlate`` (direct dot products) against the zero-padded
+pc window, and the sums and sums of squares of each overlapping part as
+cumulative sums that start at the end the part keeps. Each window is first centred at its
+median and scaled by a power of two. The covariance sum(ab) - sum(a) sum(b) / n then loses few
+digits: where the overlap spans at least 3/4 of the window (as :func:`analyse` ensures) the
+window median lies between the overlap's 1/3 and 2/3 quantiles, hence (Cantelli) within
+sqrt(2) overlap standard deviations of the overlap mean, and the sums of squares about the
+median are at most 3 times the variance. The rounding error of every cc is then below
+~20 w eps (w the window length), and in practice ~1e-15. (Deviations from the median that
+span more than ~1e150 within a window lose the smallest to underflow.)
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import NamedTuple
 
 import numpy as np
+import scipy.stats
 from numpy.lib.stride_tricks import sliding_window_view
 
 from hydromanip.errors import InputError
@@ -32,6 +37,7 @@ from hydromanip.errors import InputError
 PAPER_TABLE2: dict[str, int] = dict(yoshikawa=+1, condition=-1, isotropy=+1, eccentricity=-1)
 
 _FLAT_RTOL = 1e-13
+_BLOCK = 1 << 18  # values per block of windows in the moments pass (bounds its memory)
 _MOMENTS = ("mean", "variance", "skewness", "excess_kurtosis")
 
 
@@ -76,226 +82,51 @@ def _flat(x: np.ndarray) -> np.ndarray:
 
 
 def _centred(x: np.ndarray) -> np.ndarray:
-    """``x`` minus its mean along the last axis, scaled by a power of 2 into [-1, 1].
-
-    The mean is refined by a second pass (the rounding error of the first mean would
-    otherwise act as an offset and cost (error / std)^2 relative accuracy for data with a
-    large offset). The scaling is exact and keeps squares from underflowing; a constant
-    row gives 0.
-    """
-    d = x - x.mean(axis=-1, keepdims=True)
-    d -= d.mean(axis=-1, keepdims=True)
+    """``x`` minus its median along the last axis, scaled by a power of 2 (exact) into [-1, 1]
+    so that squares neither underflow nor overflow; a constant row gives 0."""
+    d = x - np.median(x, axis=-1, keepdims=True)
     _, e = np.frexp(np.max(np.abs(d), axis=-1, keepdims=True))
     return np.ldexp(d, -e)
 
 
-def _pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Eq. 24 at lag 0 along the last axis, with the means and stds of ``a`` and ``b``."""
-    ac, bc = _centred(a), _centred(b)
-    num = np.sum(ac * bc, axis=-1)
-    den = np.sqrt(np.sum(ac * ac, axis=-1)) * np.sqrt(np.sum(bc * bc, axis=-1))
-    ok = ~(_flat(a) | _flat(b)) & (den > 0)
-    return np.clip(np.divide(num, den, out=np.zeros_like(num), where=ok), -1.0, 1.0)
+def _part_lags(x: np.ndarray, m: int, f: np.ufunc, first: bool) -> np.ndarray:
+    """``f`` reduced over the part of each row of ``x`` (R, w) in the pairs of each lag -m..m.
 
-
-_U = np.finfo(float).eps / 2  # unit roundoff
-# Elementwise |error| of a length-N FFT correlation <= _FFT_ERR u log2(N) |a|_2 |b|_2: the worst
-# seen is 0.8 (smooth, coherent rows); the textbook bound of the 2-norm is about 20, so even
-# with it every accepted cc is within 4 * _FAST_TOL < 1e-12 of the direct value.
-_FFT_ERR = 5.0
-_DIRECT_MAX = 4096  # up to this many products per row, the cross sums are formed directly
-_FAST_TOL = 2e-13  # where the error bound of the fast path exceeds this, cc is recomputed
-_REFINE = 2  # passes of _refine before the direct computation
-_BLOCK = 1 << 18  # values per block of rows in the batched passes
-
-
-def _block(m: int) -> int:
-    return max(1, math.isqrt(m))
-
-
-def _cumsums(parts: list[np.ndarray]) -> list[np.ndarray]:
-    """Cumulative sums along axis 1, with a leading 0, of arrays of one shape (rows, m).
-
-    In blocks of about sqrt(m) terms (see :func:`_cumsum_error`), and along axis 0 of the
-    transpose, which numpy vectorises (much faster for many short rows).
+    pe (``first``) keeps x[:w - tau] at lag tau >= 0 and x[|tau|:] at tau < 0, pc the reverse.
+    Each part is accumulated from the end it keeps, so only its own values enter.
     """
-    r, m = parts[0].shape
-    b = _block(m)
-    nb = -(-m // b)
-    cols = len(parts) * r
-    yt = np.zeros((nb * b, cols))
-    for i, p in enumerate(parts):
-        yt[:m, i * r : (i + 1) * r] = p.T
-    inner = np.cumsum(yt.reshape(nb, b, cols), axis=1)
-    off = np.zeros((nb, cols))
-    np.cumsum(inner[:-1, -1], axis=0, out=off[1:])
-    inner += off[:, None]
-    out = np.zeros((m + 1, cols))
-    out[1:] = inner.reshape(nb * b, cols)[:m]
-    return [out[:, i * r : (i + 1) * r].T for i in range(len(parts))]
+    k = x.shape[1] - 1 - np.arange(m + 1)
+    head = f.accumulate(x, axis=1)[:, k]  # over x[:, :w - j], j = 0..m
+    tail = f.accumulate(x[:, ::-1], axis=1)[:, k]  # over x[:, j:]
+    neg, pos = (tail, head) if first else (head, tail)
+    return np.hstack([neg[:, :0:-1], pos])
 
 
-def _cumsum_error(m: int) -> np.ndarray:
-    """Per partial sum of k = 0..m terms of :func:`_cumsums`: f, |error| <= f u sum|terms|.
-
-    min(k, block + k // block + 1), where a plain cumsum has k.
-    """
-    k, b = np.arange(m + 1), _block(m)
-    return np.minimum(k, b + k // b + 1)
+def _flat_parts(x: np.ndarray, m: int, first: bool) -> np.ndarray:
+    """:func:`_flat` of the part of each row in the pairs of each lag (see :func:`_part_lags`)."""
+    hi, lo = (_part_lags(x, m, f, first) for f in (np.maximum, np.minimum))
+    return hi - lo <= _FLAT_RTOL * np.maximum(np.abs(hi), np.abs(lo))
 
 
-class _Side(NamedTuple):
-    """Per row and lag -m..m, the part of a row of pe or pc in the pairs (pe_i, pc_{i+tau}).
-
-    ``flat``: the flat rule of the part (from its raw max and min, exactly as :func:`_flat`);
-    ``s1``, ``s2``: the sums of the centred and scaled row ``u`` and of u^2 over the part;
-    ``d1``, ``d2``: first-order bounds of their rounding errors in units of u (unit
-    roundoff); ``t2``: the sum of u^2 over the whole row, shape (rows, 1).
-    """
-
-    u: np.ndarray
-    flat: np.ndarray
-    s1: np.ndarray
-    s2: np.ndarray
-    d1: np.ndarray
-    d2: np.ndarray
-    t2: np.ndarray
+def _cross(u: np.ndarray, v: np.ndarray, m: int) -> np.ndarray:
+    """sum_i u[r, i] v[i + tau] over the overlap, per row r of ``u`` (R, w), tau = -m..m: each
+    row's direct correlation with ``v`` zero-padded by m on both sides."""
+    vp = np.pad(v, m)
+    return np.array([np.correlate(vp, row, "valid") for row in u]).reshape(len(u), 2 * m + 1)
 
 
-def _side(x: np.ndarray, m: int, first: bool) -> _Side:
-    """:class:`_Side` of the rows of ``x``, pe if ``first`` else pc.
-
-    pe drops its first |tau| samples for tau < 0 and its last tau for tau > 0, pc the reverse.
-    """
-    w = x.shape[1]
-    u = _centred(x)
-
-    def per_lag(start: np.ndarray, end: np.ndarray) -> np.ndarray:
-        """Per lag from values of x[k:] (``start``) and of x[:w - k] (``end``), k = 0..m."""
-        neg, pos = (start, end) if first else (end, start)
-        return np.hstack([neg[:, :0:-1], pos])
-
-    def kept(f: np.ufunc) -> np.ndarray:  # f over each part, exactly
-        start = np.hstack([x[:, :m], f.reduce(x[:, m:], axis=1, keepdims=True)])
-        end = np.hstack([f.reduce(x[:, : w - m], axis=1, keepdims=True), x[:, w - m :]])
-        start = f.accumulate(start[:, ::-1], axis=1)[:, ::-1]
-        return per_lag(start, f.accumulate(end, axis=1)[:, ::-1])
-
-    hi, lo = kept(np.maximum), kept(np.minimum)
-    flat = hi - lo <= _FLAT_RTOL * np.maximum(np.abs(hi), np.abs(lo))
-    # Sums over each part from sums over that part only (so a large value outside it costs
-    # no accuracy): the core x[m:] or x[:w - m] plus partial sums of the first or last m.
-    u2 = u * u
-    partial = _cumsums([v[:, :m][:, ::-1] for v in (u, u2)] + [v[:, w - m :] for v in (u, u2)])
-    s1, s2 = (
-        per_lag(
-            v[:, m:].sum(axis=1, keepdims=True) + ps[:, ::-1],
-            v[:, : w - m].sum(axis=1, keepdims=True) + pe[:, ::-1],
-        )
-        for v, ps, pe in zip((u, u2), partial[:2], partial[2:], strict=True)
-    )
-    # |error| <= c u sum|terms|: numpy's pairwise core sum (<= log2 w + 20), the blocked
-    # cumsum (_cumsum_error) and the final addition; sum|u| <= sqrt(n s2) over n terms.
-    c = math.log2(w) + 20.0 + float(_cumsum_error(m)[-1]) + 1.0
+def _lagged_cc(a: np.ndarray, b: np.ndarray, m: int) -> np.ndarray:
+    """cc (R, 2m + 1) of each row of ``a`` (R, w) against one window ``b`` (w,) for lags -m..m."""
+    w = b.size
     n = w - np.abs(np.arange(-m, m + 1))
-    return _Side(u, flat, s1, s2, c * np.sqrt(n * s2), c * s2, u2.sum(axis=1, keepdims=True))
-
-
-def _cross(u: np.ndarray, v: np.ndarray, iv: np.ndarray, m: int) -> tuple[np.ndarray, float]:
-    """sum_i u_i v_{i+tau} for tau = -m..m, rows u[r] and v[iv[r]], and its error factor c.
-
-    |error| <= c u |u|_2 |v|_2. Short rows are multiplied out directly (c = row length, the
-    bound of a plain dot product), longer ones by FFT (zero-padded, no wrap-around).
-    """
-    w = u.shape[1]
-    if w * (2 * m + 1) <= _DIRECT_MAX:
-        vp = np.pad(v[iv], ((0, 0), (m, m)))
-        return np.einsum("ri,rki->rk", u, sliding_window_view(vp, w, axis=1)), float(w)
-    # numpy's FFT (scipy.fft is the same pocketfft, but importing scipy costs ~0.25 s of a run);
-    # a power of two >= w + m: no wrap-around, and at most twice the shortest padding
-    n = 1 << (w + m - 1).bit_length()
-    f = np.conj(np.fft.rfft(u, n, axis=1)) * np.fft.rfft(v, n, axis=1)[iv]
-    c = np.fft.irfft(f, n, axis=1)
-    return np.hstack([c[:, n - m :], c[:, : m + 1]]), _FFT_ERR * math.log2(n)
-
-
-def _lagged_fast(
-    a: np.ndarray, b: np.ndarray, ib: np.ndarray, m: int, depth: int = 0
-) -> np.ndarray:
-    """cc of the pairs of rows a[r], b[ib[r]] for lags -m..m, all lags at once.
-
-    Pearson per lag from sums over the overlap: cross sums by FFT (:func:`_cross`), sums and
-    sums of squares from cumulative sums, all of the centred and scaled rows so the sums are
-    well conditioned. A first-order rounding error bound is carried along; every cc whose
-    bound exceeds _FAST_TOL (an overlapping part much flatter than its window, or a short
-    overlap) is recomputed by :func:`_refine`.
-    """
-    w = a.shape[1]
-    tau = np.arange(-m, m + 1)
-    n = w - np.abs(tau)
-    pa, pb_rows = _side(a, m, True), _side(b, m, False)
-    pb = pb_rows._replace(**{k: getattr(pb_rows, k)[ib] for k in _Side._fields[1:]})
-    sa, sb = pa.s1, pb.s1
-    sab, c_ab = _cross(pa.u, pb_rows.u, ib, m)
-    cov = sab - sa * sb / n
-    va, vb = pa.s2 - sa * sa / n, pb.s2 - sb * sb / n
-    # Error bounds: d(s^2 / n) ~ 2 |s| ds / n, s^2 / n <= s2, and the final roundings.
-    dva = _U * (pa.d2 + 2 * np.abs(sa) * pa.d1 / n + 2 * pa.s2)
-    dvb = _U * (pb.d2 + 2 * np.abs(sb) * pb.d1 / n + 2 * pb.s2)
-    dcov = c_ab * np.sqrt(pa.t2 * pb.t2) + (np.abs(sb) * pa.d1 + np.abs(sa) * pb.d1) / n
-    dcov = _U * (dcov + 2 * (np.abs(sab) + np.abs(sa * sb) / n))
-    flat = pa.flat | pb.flat
-    good = ~flat & (va > 0) & (vb > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den = np.sqrt(np.where(good, va * vb, 1.0))
-        cc = np.where(good, cov / den, 0.0)
-        bound = dcov / den + np.abs(cc) * (dva / va + dvb / vb) / 2 + 8 * _U
-    cc = np.clip(cc, -1.0, 1.0)
-    rows, lags = np.nonzero(~flat & ~(good & (bound <= _FAST_TOL)))
-    if rows.size:
-        cc[rows, lags] = _refine(a, b, ib, m, rows, tau[lags], depth)
-    return cc
-
-
-def _refine(
-    a: np.ndarray,
-    b: np.ndarray,
-    ib: np.ndarray,
-    m: int,
-    rows: np.ndarray,
-    tau: np.ndarray,
-    depth: int,
-) -> np.ndarray:
-    """cc of the pairs a[rows[e]], b[ib[rows[e]]] at lags tau[e] the fast path could not vouch for.
-
-    Typically a large value (a spike, a step) lies outside the overlap but inside the window,
-    so the window's centring and scale do not suit the overlap. Per row and sign of the lag,
-    the samples outside every such overlap (the first or last k, k the smallest |lag|) are
-    set to the mean of the rest and the fast path is run again on the new rows; cc of lag 0
-    and whatever is still in doubt after _REFINE passes are computed directly.
-    """
-    w, out = a.shape[1], np.empty(tau.size)
-    idx = np.arange(w)
-    for sign in (-1, 1):
-        sel = np.flatnonzero(np.sign(tau) == sign) if depth < _REFINE else np.array([], int)
-        if not sel.size:
-            continue
-        r, inv = np.unique(rows[sel], return_inverse=True)
-        k = np.full(r.size, w)
-        np.minimum.at(k, inv, np.abs(tau[sel]))
-        # tau < 0 uses a[k:] and b[:w - k], tau > 0 a[:w - k] and b[k:]
-        head, tail = idx < k[:, None], idx >= w - k[:, None]
-        new = []
-        for x, drop in ((a[r], head if sign < 0 else tail), (b[ib[r]], tail if sign < 0 else head)):
-            fill = np.sum(np.where(drop, 0.0, x), axis=1, keepdims=True) / (w - k[:, None])
-            new.append(np.where(drop, fill, x))
-        cc = _lagged_fast(new[0], new[1], np.arange(r.size), m, depth + 1)
-        out[sel] = cc[inv, tau[sel] + m]
-    for t in np.unique(tau[np.sign(tau) == 0] if depth < _REFINE else tau):
-        sel = np.flatnonzero(tau == t)
-        i0, i1 = max(0, -t), w - max(0, t)  # pairs (a_i, b_{i+t}), i0 <= i < i1
-        out[sel] = _pearson(a[rows[sel], i0:i1], b[ib[rows[sel]], i0 + t : i1 + t])
-    return out
+    ua, ub = _centred(a), _centred(b[np.newaxis])
+    sa, sb = _part_lags(ua, m, np.add, True), _part_lags(ub, m, np.add, False)
+    qa, qb = _part_lags(ua * ua, m, np.add, True), _part_lags(ub * ub, m, np.add, False)
+    cov = _cross(ua, ub[0], m) - sa * sb / n
+    va, vb = qa - sa * sa / n, qb - sb * sb / n
+    den = np.sqrt(np.maximum(va, 0.0)) * np.sqrt(np.maximum(vb, 0.0))
+    good = ~(_flat_parts(a, m, True) | _flat_parts(b[np.newaxis], m, False)) & (den > 0)
+    return np.clip(np.divide(cov, den, out=np.zeros_like(cov), where=good), -1.0, 1.0)
 
 
 def _blocks(rows: int, width: int) -> list[slice]:
@@ -304,30 +135,12 @@ def _blocks(rows: int, width: int) -> list[slice]:
     return [slice(i, min(rows, i + size)) for i in range(0, rows, size)]
 
 
-def _lagged_blocks(
-    a: np.ndarray, ia: tuple[np.ndarray, ...], b: np.ndarray, ib: np.ndarray, max_lag: int
-) -> Iterator[tuple[slice, np.ndarray]]:
-    """cc for lags -max_lag..max_lag of the pairs of windows a[ia][r], b[ib[r]], by blocks.
-
-    ``a`` has shape (..., window), ``ia`` one index array per leading axis, ``b`` has shape
-    (n_windows, window); views (e.g. from :func:`_views`) do, only blocks of rows are copied.
-    Yields (rows, cc of those rows); each window of ``b`` is prepared once per block,
-    however many rows pair with it.
-    """
-    w, n_lags = a.shape[-1], 2 * max_lag + 1
-    for s in _blocks(len(ib), w + n_lags):
-        ub, inv = np.unique(ib[s], return_inverse=True)
-        yield s, _lagged_fast(a[tuple(i[s] for i in ia)], b[ub], inv, max_lag)
-
-
-def _lagged(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
-    """cc per row of ``a``, ``b`` (last axis is time) for lags -max_lag..max_lag."""
-    lags, w = np.arange(-max_lag, max_lag + 1), a.shape[-1]
-    rows = np.arange(math.prod(a.shape[:-1]))
-    cc = np.zeros((rows.size, lags.size))
-    for s, block in _lagged_blocks(a.reshape(-1, w), (rows,), b.reshape(-1, w), rows, max_lag):
-        cc[s] = block
-    return lags, cc.reshape(*a.shape[:-1], lags.size)
+def _lagged(a: np.ndarray, b: np.ndarray, max_lag: int) -> np.ndarray:
+    """cc (R, 2 max_lag + 1) of each row of ``a`` (R, w) against the same row of ``b``."""
+    cc = np.empty((len(a), 2 * max_lag + 1))
+    for r in range(len(a)):
+        cc[r] = _lagged_cc(a[r : r + 1], b[r], max_lag)[0]
+    return cc
 
 
 def lagged_correlation(pe: object, pc: object, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
@@ -352,7 +165,7 @@ def lagged_correlation(pe: object, pc: object, max_lag: int) -> tuple[np.ndarray
     """
     a, b = _pair(pe, pc)
     _check(a.size, a.size, 1, max_lag)
-    return _lagged(a, b, max_lag)
+    return np.arange(-max_lag, max_lag + 1), _lagged(a[np.newaxis], b[np.newaxis], max_lag)[0]
 
 
 @dataclass(frozen=True)
@@ -413,7 +226,8 @@ def windowed_cross_correlation(
     """
     a, b = _pair(pe, pc)
     _check(a.size, window, step, max_lag)
-    lags, cc = _lagged(_views(a, window, step), _views(b, window, step), max_lag)
+    cc = _lagged(_views(a, window, step), _views(b, window, step), max_lag)
+    lags = np.arange(-max_lag, max_lag + 1)
     return _summarise(np.arange(0, a.size - window + 1, step), lags, cc)
 
 
@@ -493,21 +307,31 @@ def _paper_sign(name: str) -> int | None:
     return None if prefix is None else PAPER_TABLE2.get(name[len(prefix) :])
 
 
-def _ranks(x: np.ndarray) -> np.ndarray:
-    """1-based ranks, ties given their mean rank (as ``scipy.stats.rankdata``)."""
-    order = np.argsort(x)  # any order within ties: they all get the same rank
-    xs = x[order]
-    new = np.concatenate([[True], xs[1:] != xs[:-1]])
-    edge = np.append(np.flatnonzero(new), x.size)  # group g: sorted positions edge[g]..[g+1]-1
-    group = np.cumsum(new) - 1
-    ranks = np.empty(x.size)
-    ranks[order] = 0.5 * (edge[group] + edge[group + 1] + 1)
-    return ranks
+def _correlation(statistic, x: object, y: object) -> float | None:
+    """``statistic`` (a scipy.stats correlation) of the finite pairs of x and y, in [-1, 1];
+    None if there are fewer than 3 or x or y is flat there (a correlation of 2 points is
+    always +-1)."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if not ok.all():
+        x, y = x[ok], y[ok]
+    if x.size < 3 or _flat(x) or _flat(y):
+        return None
+    r = float(statistic(x, y).statistic)
+    return float(np.clip(r, -1.0, 1.0)) if math.isfinite(r) else None
 
 
-def _r(xc: np.ndarray, yc: np.ndarray) -> float:
-    """Pearson's r (as ``scipy.stats.pearsonr``) from :func:`_centred` finite, non-flat data."""
-    return float(np.clip(xc @ yc / math.sqrt((xc @ xc) * (yc @ yc)), -1.0, 1.0))
+def pearson(x: object, y: object) -> float | None:
+    """Pearson's r of the finite pairs of 1-D x and y (docs/physics.md §11, P52), or None (see
+    :func:`spearman`)."""
+    return _correlation(scipy.stats.pearsonr, x, y)
+
+
+def spearman(x: object, y: object) -> float | None:
+    """Spearman's rank correlation of the finite pairs of 1-D x and y (docs/physics.md §11,
+    P53): Pearson's r of their ranks, ties given their mean rank. None if fewer than 3 pairs
+    are finite or x or y is flat over them."""
+    return _correlation(scipy.stats.spearmanr, x, y)
 
 
 def correlation_table(
@@ -529,31 +353,25 @@ def correlation_table(
         name: _pair(col, p, f"column {name!r}: ", finite=False)[0] for name, col in columns.items()
     }
     x_all = np.array(list(xs.values())).reshape(len(xs), p.size)
-    finite, keep = np.isfinite(x_all), _clean(x_all, window, step)
-    # Mean over each column's windows of |cc| and cc per lag, summed block by block (all
-    # columns' windows batched; cc of all windows is never held at once).
-    col, win = np.nonzero(keep)  # ordered by column
+    keep = _clean(x_all, window, step)
+    # Per column, the sums over its windows of |cc| and of cc per lag; window by window, each
+    # power window paired with the columns free of non-finite samples there.
     lags = np.arange(-max_lag, max_lag + 1)
     sums = np.zeros((2, len(xs), lags.size))
     xv, pv = _views(x_all, window, step), _views(p, window, step)
-    for s, cc in _lagged_blocks(xv, (col, win), pv, win, max_lag):
-        c = col[s]
-        first = np.flatnonzero(np.concatenate([[True], c[1:] != c[:-1]]))
-        sums[0, c[first]] += np.add.reduceat(np.abs(cc), first, axis=0)
-        sums[1, c[first]] += np.add.reduceat(cc, first, axis=0)
+    for j in range(keep.shape[1]):
+        cols = np.flatnonzero(keep[:, j])
+        if cols.size:
+            cc = _lagged_cc(xv[cols, j], pv[j], max_lag)
+            sums[0, cols] += np.abs(cc)
+            sums[1, cols] += cc
     n_kept = keep.sum(axis=1)
     order = np.argsort(np.abs(lags), kind="stable")  # ties go to the lag nearest 0
-    p_all = _centred(p), _centred(_ranks(p))  # power and its ranks, for columns free of inf
     rows = []
-    for (name, x), ok, n_win, (abs_sum, cc_sum) in zip(
-        xs.items(), finite, n_kept, sums.transpose(1, 0, 2), strict=True
+    for (name, x), n_win, (abs_sum, cc_sum) in zip(
+        xs.items(), n_kept, sums.transpose(1, 0, 2), strict=True
     ):
-        xf, pf = (x, p) if ok.all() else (x[ok], p[ok])
-        flat = xf.size < 2 or bool(_flat(xf) or _flat(pf))
-        r = rho = None
-        if not flat:
-            pc, pr = p_all if xf is x else (_centred(pf), _centred(_ranks(pf)))
-            r, rho = _r(_centred(xf), pc), _r(_centred(_ranks(xf)), pr)
+        r, rho = pearson(x, p), spearman(x, p)
         cc_mean = lag = None
         if n_win:  # as _summarise: the lag of the largest mean |cc|, and the mean cc there
             k = int(order[np.argmax(abs_sum[order] / n_win)])
@@ -562,7 +380,7 @@ def correlation_table(
         paper = _paper_sign(name)
         agrees = None if paper is None or rho is None else sign == paper
         lag_s = None if lag is None else lag / rate
-        n_bad = int(ok.size - np.count_nonzero(ok))
+        n_bad = int(x.size - np.count_nonzero(np.isfinite(x)))
         rows.append(CorrelationRow(name, r, rho, cc_mean, lag, lag_s, sign, paper, agrees, n_bad))
     return rows
 

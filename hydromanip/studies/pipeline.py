@@ -20,10 +20,9 @@ from hydromanip.physics.hydraulics import (
 from hydromanip.physics.kinematics import KinematicsBatch, evaluate
 from hydromanip.physics.measures import (
     EllipsoidMeasures,
-    ellipsoid_measures,
-    ellipsoid_measures_fast,
+    measures_from_singular_values,
+    rank_rtol,
     singular_values_and_det,
-    velocity_and_force_measures_fast,
 )
 from hydromanip.physics.trajectory import Circle, JointTrajectory, Task, track
 
@@ -113,39 +112,14 @@ class Result:
         return cols
 
 
-def _det(M: np.ndarray) -> np.ndarray:
-    if M.shape[1] == M.shape[2]:
-        return np.linalg.det(M)
-    return np.sqrt(np.abs(np.linalg.det(M @ np.swapaxes(M, 1, 2))))
-
-
-def _reference_measures(kin: KinematicsBatch, K_L: np.ndarray, K: np.ndarray) -> tuple:
-    """The four ellipsoids' measures, det J and det K_L by the SVD and numpy's det (the
-    straightforward reference of method "loop")."""
-    measures = {
-        "mve": ellipsoid_measures(kin.J, "velocity"),
-        "mfe": ellipsoid_measures(kin.J, "force"),
-        "mpe": ellipsoid_measures(K_L, "velocity"),
-        "mpe_nl": ellipsoid_measures(K, "velocity"),
-    }
-    return measures, _det(kin.J), np.linalg.det(K_L)
-
-
-def _jacobian_measures(J: np.ndarray) -> tuple:
-    """(MVE, MFE, det J) by :func:`hydromanip.physics.measures.singular_values_and_det` (closed
-    forms
-    where exact, the SVD elsewhere; equal to the reference to ~1e-13 relative)."""
-    sJ, det_J = singular_values_and_det(J)
-    mve, mfe = velocity_and_force_measures_fast(sJ, J.shape[1:])
-    return mve, mfe, _det(J) if det_J is None else det_J
-
-
-def _power_measures(K_L: np.ndarray, K: np.ndarray) -> tuple:
-    """(MPE, nonlinear MPE, det K_L), as :func:`_jacobian_measures`."""
-    sKL, det_KL = singular_values_and_det(K_L)
-    sK, _ = singular_values_and_det(K)
-    mpe = ellipsoid_measures_fast(sKL, K_L.shape[1:], "velocity")
-    return mpe, ellipsoid_measures_fast(sK, K.shape[1:], "velocity"), det_KL
+def _measures(M: np.ndarray, kinds: tuple[str, ...]) -> tuple:
+    """The measures of each of ``kinds`` from one evaluation of the singular values of M, and
+    det M (square M), else sqrt(det M M^T)."""
+    s, det = singular_values_and_det(M)
+    if det is None:
+        det = np.sqrt(np.abs(np.linalg.det(M @ np.swapaxes(M, 1, 2))))
+    rtol = rank_rtol(M.shape)
+    return *(measures_from_singular_values(s, kind, rtol) for kind in kinds), det
 
 
 def analyse_trajectory(
@@ -153,36 +127,29 @@ def analyse_trajectory(
     circle: Circle,
     traj: JointTrajectory,
     power_pressure_variant: str = "supply",
-    method: str = "auto",
 ) -> Result:
     """Kinematics, dynamics, hydraulics and measures of a given joint trajectory.
 
-    ``method`` "loop" is the straightforward reference (a Pinocchio call per sample for the
-    kinematics and the dynamics, the SVD for every measure); "auto" evaluates all samples at
-    once (:mod:`hydromanip.physics.batch`, Pinocchio's rneaInParallel, closed-form measures where
-    exact) and agrees with it to ~1e-13 relative (``tests/test_batch.py``). The stages run
-    one after the other, the RNEA on all cores from PARALLEL_FROM samples on: rneaInParallel
-    holds the GIL, so numpy work beside it in another thread only waited (the whole ran ~30 %
-    slower on the 2-core CI VM).
+    The arm's backend evaluates the kinematics and the dynamics (see
+    :class:`hydromanip.model.arm.Arm`); the stages run one after the other, the batch RNEA on
+    all cores from PARALLEL_FROM samples on.
     """
     q, dq, ddq = traj.q, traj.dq, traj.ddq
-    kin = evaluate(arm, q, traj.task.rows, method=method)
+    kin = evaluate(arm, q, traj.task.rows)
     weights = traj.task.weights
-    if method == "loop" or not np.all(weights == 1.0):
+    if not np.all(weights == 1.0):
         kin = replace(kin, J=kin.J * weights[:, None])
-    tau = joint_torques(arm, q, dq, ddq, method=method)
+    tau = joint_torques(arm, q, dq, ddq)
     F = actuator_forces(kin.D, tau)
     v = rod_velocities(kin.D, dq)
     hyd = hydraulics(arm, F, v)
     P_p = power_pressure(arm, hyd, power_pressure_variant)
     K_L, K = power_maps(kin.D, hyd, P_p, v)
     feasible, report = feasibility(arm, q, kin.L, hyd)
-    if method == "loop":
-        measures, det_J, det_KL = _reference_measures(kin, K_L, K)
-    else:
-        mve, mfe, det_J = _jacobian_measures(kin.J)
-        mpe, mpe_nl, det_KL = _power_measures(K_L, K)
-        measures = {"mve": mve, "mfe": mfe, "mpe": mpe, "mpe_nl": mpe_nl}
+    mve, mfe, det_J = _measures(kin.J, ("velocity", "force"))
+    mpe, det_KL = _measures(K_L, ("velocity",))
+    mpe_nl, _ = _measures(K, ("velocity",))
+    measures = {"mve": mve, "mfe": mfe, "mpe": mpe, "mpe_nl": mpe_nl}
     return Result(
         arm=arm,
         circle=circle,
@@ -208,10 +175,9 @@ def analyse_circle(
     circle: Circle | None = None,
     power_pressure_variant: str = "supply",
     task: Task | None = None,
-    method: str = "auto",
 ) -> Result:
-    """Follow ``circle`` (default: DESIGN.md's) in the ``task`` space and analyse the motion
-    (``method``: see :func:`analyse_trajectory`)."""
+    """Follow ``circle`` (default: the paper's, docs/physics.md §4.1) in the ``task`` space and
+    analyse the motion (see :func:`analyse_trajectory`)."""
     circle = circle or Circle()
     traj = track(arm, circle, task)
-    return analyse_trajectory(arm, circle, traj, power_pressure_variant, method)
+    return analyse_trajectory(arm, circle, traj, power_pressure_variant)
