@@ -457,3 +457,19 @@ def test_multithreaded_rnea_of_a_long_trajectory_equals_the_loop(arm, reference)
     tau = joint_torques(reference, traj.q, traj.dq, traj.ddq)
     np.testing.assert_array_equal(fast.tau, tau)
     assert_same(fast.F, actuator_forces(evaluate(reference, traj.q).D, tau), "F")
+
+
+def test_the_backend_is_chosen_on_the_arm_and_checked(arm):
+    """build_arm and dataclasses.replace set the backend; an unknown one is a ConfigError
+    naming the choices."""
+    from hydromanip.errors import ConfigError
+
+    assert arm.backend == "batch"
+    robot, actuators = load_robot(), load_actuators(DEFAULT_ACTUATORS)
+    assert build_arm(robot, actuators, backend="pinocchio").backend == "pinocchio"
+    for make in (
+        lambda: build_arm(robot, actuators, backend="loop"),
+        lambda: dataclasses.replace(arm, backend="loop"),
+    ):
+        with pytest.raises(ConfigError, match="'loop' is not one of batch, pinocchio"):
+            make()

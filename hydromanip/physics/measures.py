@@ -18,6 +18,7 @@ floating-point warning.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -149,7 +150,8 @@ def measures_from_singular_values(
         rtol = k * np.finfo(float).eps
     if not rtol >= 0:
         raise InputError(f"rtol must be >= 0, got {rtol}")
-    s1, sk = s.max(axis=1), s.min(axis=1)
+    cols = [s[:, i] for i in range(k)]  # column by column: reductions along a short axis are slow
+    s1, sk = functools.reduce(np.maximum, cols), functools.reduce(np.minimum, cols)
     singular = sk <= rtol * s1  # also True for the zero matrix (s1 == 0)
     regular = ~singular
 
@@ -163,7 +165,7 @@ def measures_from_singular_values(
     # overflow to inf or underflow to 0, never meet inf x 0.
     c = unit_ball_volume(k)
     with np.errstate(over="ignore", under="ignore", divide="ignore"):
-        w = np.prod(np.where(regular[:, None], s, 1.0), axis=1)
+        w = functools.reduce(np.multiply, [np.where(regular, x, 1.0) for x in cols])
         volume = c * w if kind == "velocity" else c / w
     volume[singular] = 0.0 if kind == "velocity" else np.inf
     return EllipsoidMeasures(
@@ -247,9 +249,9 @@ def _det3(a) -> np.ndarray:
     )
 
 
-def _closed_form_3x3(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Singular values (N, 3) and det of a (N, 3, 3) batch, with the mask of the samples where
-    the closed form is trusted (see CLOSED_FORM_GAP, CLOSED_FORM_COND).
+def _closed_form_3x3(M: np.ndarray) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Singular values [s1, s2, s3] (each (N,)) and det of a (N, 3, 3) batch, with the mask of
+    the samples where the closed form is trusted (see CLOSED_FORM_GAP, CLOSED_FORM_COND).
 
     Eigenvalues l1 >= l2 >= l3 of A = M^T M by the trigonometric formula for symmetric 3x3
     matrices (Smith 1961), sigma_1,2 = sqrt(l1,2), and sigma_3 = |det M| / (sigma_1 sigma_2):
@@ -281,13 +283,27 @@ def _closed_form_3x3(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
         gap = CLOSED_FORM_GAP * l1
         ok = (l1 - l2 > gap) & (l2 - l3 > gap) & (s3 * CLOSED_FORM_COND > s1)
         ok &= (s1 > _CLOSED_FORM_RANGE[0]) & (s1 < _CLOSED_FORM_RANGE[1])  # no over/underflow
-    return np.stack([s1, s2, s3], axis=1), det, ok
+    return [s1, s2, s3], det, ok
 
 
 def _is_diagonal(arr: np.ndarray) -> bool:
     """True if every matrix of the square batch ``arr`` (N, n, n) is exactly diagonal."""
-    off = ~np.eye(arr.shape[1], dtype=bool)
-    return not np.any(arr[:, off])
+    n = arr.shape[1]
+    return not any(np.any(arr[:, i, j]) for i in range(n) for j in range(n) if i != j)
+
+
+def _sorted_desc(cols: list[np.ndarray]) -> list[np.ndarray]:
+    """Per sample, the values of ``cols`` (k arrays) in descending order: for k <= 3 by
+    maxima and minima (numpy's sort along a short axis costs ~10x more), else by sorting."""
+    if len(cols) == 1:
+        return cols
+    if len(cols) == 2:
+        return [np.maximum(*cols), np.minimum(*cols)]
+    if len(cols) == 3:
+        a, b, c = cols
+        hi, lo = np.maximum(a, b), np.minimum(a, b)
+        return [np.maximum(hi, c), np.maximum(lo, np.minimum(hi, c)), np.minimum(lo, c)]
+    return list(-np.sort(-np.stack(cols, axis=1), axis=1).T)
 
 
 def singular_values_and_det(
@@ -301,7 +317,7 @@ def singular_values_and_det(
     - any other shape: the SVD (and numpy's det if square).
 
     Agrees with the SVD to ~1e-13 relative (tests/test_batch.py). Works through chunks of
-    ``chunk`` samples.
+    ``chunk`` samples; the result is an (N, k) view of a (k, N) array.
 
     Raises:
         InputError: If ``M`` is not 2- or 3-dimensional, or has NaN/inf entries.
@@ -310,23 +326,23 @@ def singular_values_and_det(
     N, m, n = arr.shape
     square = m == n
     diagonal = square and _is_diagonal(arr)
-    S = np.empty((N, min(m, n)))
+    S = np.empty((min(m, n), N))  # one row per singular value: the measures read them so
     det = np.empty(N) if square else None
     for sl in chunks(N, chunk):
         sub = arr[sl]
         with np.errstate(over="ignore", under="ignore"):  # a det beyond range: inf or 0
             if diagonal:
-                d = np.diagonal(sub, axis1=1, axis2=2)
-                S[sl] = -np.sort(-np.abs(d), axis=1)
-                det[sl] = np.prod(d, axis=1)
+                d = [sub[:, i, i] for i in range(n)]
+                S[:, sl] = _sorted_desc([np.abs(x) for x in d])
+                det[sl] = functools.reduce(np.multiply, d)
             elif (m, n) == (3, 3):
-                S[sl], det[sl], ok = _closed_form_3x3(sub)
+                S[:, sl], det[sl], ok = _closed_form_3x3(sub)
                 bad = np.flatnonzero(~ok)
                 if len(bad):
-                    S[sl.start + bad] = np.linalg.svd(sub[bad], compute_uv=False)
+                    S[:, sl.start + bad] = np.linalg.svd(sub[bad], compute_uv=False).T
                     det[sl.start + bad] = np.linalg.det(sub[bad])
             else:
-                S[sl] = np.linalg.svd(sub, compute_uv=False)
+                S[:, sl] = np.linalg.svd(sub, compute_uv=False).T
                 if square:
                     det[sl] = np.linalg.det(sub)
-    return S, det
+    return S.T, det
