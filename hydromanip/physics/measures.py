@@ -114,7 +114,7 @@ def singular_values(M: np.ndarray) -> np.ndarray:
     Raises:
         InputError: If ``M`` is not 2- or 3-dimensional, or has NaN/inf entries.
     """
-    return singular_values_and_det(M)[0]
+    return singular_values_and_det(M, with_det=False)[0]
 
 
 def measures_from_singular_values(
@@ -307,10 +307,10 @@ def _sorted_desc(cols: list[np.ndarray]) -> list[np.ndarray]:
 
 
 def singular_values_and_det(
-    M: np.ndarray, chunk: int = CHUNK
+    M: np.ndarray, chunk: int = CHUNK, with_det: bool = True
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Singular values of each matrix of a batch, descending, and for a square batch the signed
-    determinants (None if not square).
+    determinants (None if not square or not ``with_det``).
 
     - a batch of exactly diagonal square matrices: the sorted |diagonal| and its product;
     - a 3x3 matrix: :func:`_closed_form_3x3` where trusted, the SVD and numpy's det elsewhere;
@@ -330,7 +330,8 @@ def singular_values_and_det(
     det = np.empty(N) if square else None
     for sl in chunks(N, chunk):
         sub = arr[sl]
-        with np.errstate(over="ignore", under="ignore"):  # a det beyond range: inf or 0
+        # a det beyond the float range is inf or 0 (LAPACK's LU may divide by a subnormal pivot)
+        with np.errstate(over="ignore", under="ignore", divide="ignore"):
             if diagonal:
                 d = [sub[:, i, i] for i in range(n)]
                 S[:, sl] = _sorted_desc([np.abs(x) for x in d])
@@ -340,9 +341,10 @@ def singular_values_and_det(
                 bad = np.flatnonzero(~ok)
                 if len(bad):
                     S[:, sl.start + bad] = np.linalg.svd(sub[bad], compute_uv=False).T
-                    det[sl.start + bad] = np.linalg.det(sub[bad])
+                    if with_det:
+                        det[sl.start + bad] = np.linalg.det(sub[bad])
             else:
                 S[:, sl] = np.linalg.svd(sub, compute_uv=False).T
-                if square:
+                if square and with_det:
                     det[sl] = np.linalg.det(sub)
-    return S.T, det
+    return S.T, det if with_det else None
