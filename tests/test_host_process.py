@@ -79,11 +79,13 @@ def readme_library_example() -> str:
 
 def run_between_snapshots(code: str, tmp_path: Path) -> tuple[dict, dict]:
     """Run ``code`` in a fresh interpreter (working directory ``tmp_path``) between two
-    snapshots; ``before`` is taken after numpy is imported (importing it sets its defaults)."""
+    snapshots; ``before`` is taken after the dependencies are imported: importing numpy sets
+    its defaults, and loading numpy's and scipy's OpenBLAS starts each one's thread pool, which
+    belongs to that library, not to the call."""
     script = "\n".join(
         [
             SNAPSHOT,
-            "import json",
+            "import json, numpy, pinocchio, scipy.linalg",
             "before = snapshot()",
             code,
             "print(json.dumps({'before': before, 'after': snapshot()}))",
