@@ -647,3 +647,15 @@ def test_bad_input_raises_input_error(call, pattern: str) -> None:
     x = np.random.default_rng(0).standard_normal(200)
     with pytest.raises(InputError, match=pattern):
         call(x)
+
+
+def test_spearman_equals_scipys_on_heavily_tied_data() -> None:
+    """Runs of equal values get their mean rank: integers from a small range tie everywhere."""
+    rng = np.random.default_rng(7)
+    for n in (3, 10, 1000):
+        x, y = rng.integers(0, 5, n).astype(float), rng.integers(0, 3, n) + 0.5 * rng.random(n)
+        if np.ptp(x) == 0:
+            continue
+        expected = scipy.stats.spearmanr(x, y).statistic
+        # both are Pearson's r of the same ranks (exact halves): only its rounding differs
+        assert spearman(x, y) == pytest.approx(expected, abs=1e-12)

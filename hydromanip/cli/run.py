@@ -92,10 +92,17 @@ def run(args: argparse.Namespace) -> int:
         result, summary = analyse(args)
         columns, table2 = result.columns(), summary["analysis"]["table2"]
         with result_set(out) as stage:  # all files or none: earlier results survive any failure
-            plots.write_figures(columns, stage / "figures", table2=table2, executor=pool)
-            write_timeseries(stage / "timeseries.csv", columns)
-            write_json(stage / "summary.json", summary)
-            built = scene(args, stage, result)
+            built = []
+
+            def write_the_rest() -> None:  # while the figure processes draw
+                write_timeseries(stage / "timeseries.csv", columns)
+                write_json(stage / "summary.json", summary)
+                built.append(scene(args, stage, result))
+
+            plots.write_figures(
+                columns, stage / "figures", table2=table2, executor=pool, meanwhile=write_the_rest
+            )
+        built = built[0]
     if not args.quiet:
         from hydromanip.studies.summary import format_summary
 

@@ -28,7 +28,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
-import scipy.stats
 from numpy.lib.stride_tricks import sliding_window_view
 
 from hydromanip.errors import InputError
@@ -307,31 +306,53 @@ def _paper_sign(name: str) -> int | None:
     return None if prefix is None else PAPER_TABLE2.get(name[len(prefix) :])
 
 
-def _correlation(statistic, x: object, y: object) -> float | None:
-    """``statistic`` (a scipy.stats correlation) of the finite pairs of x and y, in [-1, 1];
-    None if there are fewer than 3 or x or y is flat there (a correlation of 2 points is
-    always +-1)."""
+def _finite_pairs(x: object, y: object) -> tuple[np.ndarray, np.ndarray] | None:
+    """The finite pairs of 1-D x and y, or None if there are fewer than 3 or x or y is flat
+    there (a correlation of 2 points is always +-1)."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.all():
         x, y = x[ok], y[ok]
     if x.size < 3 or _flat(x) or _flat(y):
         return None
-    r = float(statistic(x, y).statistic)
+    return x, y
+
+
+def _pearson(x: np.ndarray, y: np.ndarray) -> float | None:
+    r = float(np.corrcoef(x, y)[0, 1])
     return float(np.clip(r, -1.0, 1.0)) if math.isfinite(r) else None
+
+
+def _mean_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of x, each run of equal values given the mean of its ranks (as
+    ``scipy.stats.rankdata(x, "average")``, the tests' oracle)."""
+    order = np.argsort(x, kind="stable")
+    xs = x[order]
+    new = np.concatenate(([True], xs[1:] != xs[:-1]))
+    starts = np.flatnonzero(new)
+    ends = np.append(starts[1:], x.size)
+    ranks = np.empty(x.size)
+    ranks[order] = ((starts + ends + 1) / 2.0)[np.cumsum(new) - 1]
+    return ranks
 
 
 def pearson(x: object, y: object) -> float | None:
     """Pearson's r of the finite pairs of 1-D x and y (docs/physics.md §11, P52), or None (see
     :func:`spearman`)."""
-    return _correlation(scipy.stats.pearsonr, x, y)
+    pairs = _finite_pairs(x, y)
+    return None if pairs is None else _pearson(*pairs)
 
 
 def spearman(x: object, y: object) -> float | None:
     """Spearman's rank correlation of the finite pairs of 1-D x and y (docs/physics.md §11,
     P53): Pearson's r of their ranks, ties given their mean rank. None if fewer than 3 pairs
-    are finite or x or y is flat over them."""
-    return _correlation(scipy.stats.spearmanr, x, y)
+    are finite or x or y is flat over them.
+
+    Computed with numpy rather than ``scipy.stats.spearmanr`` (the tests' oracle): importing
+    scipy.stats costs ~0.7 s, a quarter of a default run, for two one-line statistics.
+    """
+    pairs = _finite_pairs(x, y)
+    return None if pairs is None else _pearson(*map(_mean_ranks, pairs))
 
 
 def correlation_table(

@@ -462,6 +462,7 @@ def write_figures(
     *,
     table2: Sequence[Mapping] | None = None,
     executor: Executor | None = None,
+    meanwhile: Callable[[], object] | None = None,
 ) -> list[Path]:
     """Write the run's figures as PNG files into ``out_dir``.
 
@@ -489,6 +490,9 @@ def write_figures(
         executor: Draw the figures there, each from ``ts``, ``table2`` and ``out_dir`` passed
             to it (see :func:`draw_all`); None: in this process. Either way every figure
             is written, or the call has stopped drawing, when it returns or raises.
+        meanwhile: Called in this process once the figures are handed to ``executor`` (or
+            after they are drawn, without one), e.g. to write the run's other files while the
+            figures are drawn.
 
     Returns:
         The paths written, in the order of :data:`FIGURE_NAMES`.
@@ -501,7 +505,7 @@ def write_figures(
     out_dir = make_dir(out_dir)
     jobs = [(name, ts, table2, out_dir) for name in _BY_COST]
     try:
-        paths = draw_all(_write_one, jobs, executor)
+        paths = draw_all(_write_one, jobs, executor, meanwhile)
     except concurrent.futures.BrokenExecutor as exc:  # a worker was killed (e.g. out of memory)
         why = f"a process drawing the figures ended abruptly ({exc})"
         raise OutputError(
@@ -547,7 +551,10 @@ _BY_COST = (
 
 
 def draw_all(
-    draw: Callable[..., Path | None], jobs: Sequence[tuple], executor: Executor | None = None
+    draw: Callable[..., Path | None],
+    jobs: Sequence[tuple],
+    executor: Executor | None = None,
+    meanwhile: Callable[[], object] | None = None,
 ) -> list[Path | None]:
     """``[draw(*job) for job in jobs]``, here or in ``executor``.
 
@@ -558,6 +565,8 @@ def draw_all(
         jobs: The arguments of each call; an executor starts them in this order.
         executor: Where to draw (e.g. a :class:`concurrent.futures.ProcessPoolExecutor` the
             caller owns and shuts down); None: one after the other in this process.
+        meanwhile: Called here once the jobs are submitted (after they ran, without an
+            executor).
 
     Returns:
         The results in the order of ``jobs``, once every call has ended. On the first error
@@ -565,9 +574,14 @@ def draw_all(
         are waited for, and the error is raised: nothing of this call draws afterwards.
     """
     if executor is None:
-        return [draw(*job) for job in jobs]
+        results = [draw(*job) for job in jobs]
+        if meanwhile is not None:
+            meanwhile()
+        return results
     futures = [executor.submit(draw, *job) for job in jobs]
     try:
+        if meanwhile is not None:
+            meanwhile()
         return [future.result() for future in futures]
     finally:
         for future in futures:
