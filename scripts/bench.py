@@ -35,7 +35,7 @@ import scipy  # noqa: E402
 from hydromanip.model.actuators import load_actuators  # noqa: E402
 from hydromanip.model.arm import build_arm  # noqa: E402
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot  # noqa: E402
-from hydromanip.physics.circuit import bernoulli_ratio  # noqa: E402
+from hydromanip.physics.drives import bernoulli_ratio, drive_of  # noqa: E402
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities  # noqa: E402
 from hydromanip.physics.feasibility import feasibility  # noqa: E402
 from hydromanip.physics.kinematics import evaluate  # noqa: E402
@@ -117,7 +117,7 @@ def fast_stages(arm, circle, traj, repeats: int, analysis_max: int) -> dict:
     out["dynamics"], (_, F, v) = timed(dyn, repeats)
 
     def hyd():
-        drive = arm.drive
+        drive = drive_of(arm)
         h = drive.state(arm, F, v)
         P_p = drive.power_pressure(h)
         K_L, K = drive.power_maps(kin.D, h, P_p, v)
@@ -237,6 +237,7 @@ from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 from hydromanip.studies.workspace_map import workspace_map
+from hydromanip.physics.drives import drive_of
 arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
 grid, n = sys.argv[1], int(float(sys.argv[2]))
 workspace_map(arm, grid, 4096)

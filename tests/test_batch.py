@@ -17,6 +17,7 @@ from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 from hydromanip.physics import measures as ms
 from hydromanip.physics.batch import Chain
+from hydromanip.physics.drives import drive_of
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities
 from hydromanip.physics.kinematics import evaluate
 from hydromanip.physics.trajectory import Circle, JointTrajectory, track
@@ -101,8 +102,8 @@ def test_structural_zeros_are_exact(arm):
     dq = np.random.default_rng(13).normal(size=q.shape)
     tau = joint_torques(arm, q, dq, np.zeros_like(q))
     F, v = actuator_forces(kin.D, tau), rod_velocities(kin.D, dq)
-    hyd = arm.drive.state(arm, F, v)
-    K_L, K = arm.drive.power_maps(kin.D, hyd, arm.drive.power_pressure(hyd), v)
+    hyd = drive_of(arm).state(arm, F, v)
+    K_L, K = drive_of(arm).power_maps(kin.D, hyd, drive_of(arm).power_pressure(hyd), v)
     assert not np.any(K_L[:, off]) and not np.any(K[:, off])
     assert np.isfinite(K_L).all() and np.isfinite(K).all()
 

@@ -134,7 +134,11 @@ def _run_without_figures(monkeypatch, out: Path, argv: list[str]):
     """One CLI run with the figures skipped (they cost seconds and are checked above)."""
     import hydromanip.viz.plots
 
-    monkeypatch.setattr(hydromanip.viz.plots, "write_figures", lambda *a, **k: None)
+    def skip_figures(*args, meanwhile=None, **kwargs):  # the rest of the run is still written
+        if meanwhile is not None:
+            meanwhile()
+
+    monkeypatch.setattr(hydromanip.viz.plots, "write_figures", skip_figures)
     code = run_circle_main([*argv, "--no-viewer", "--quiet", "--out", str(out)])
     assert code == 0
     return read_timeseries(out / "timeseries.csv"), json.loads((out / "summary.json").read_text())

@@ -17,7 +17,7 @@ from hypothesis.extra.numpy import arrays
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.physics.circuit import ConstantPressure, motion_direction
+from hydromanip.physics.drives import ConstantPressure, drive_of, motion_direction
 from hydromanip.physics.dynamics import actuator_forces, joint_torques
 from hydromanip.studies.pipeline import analyse_circle
 
@@ -49,7 +49,7 @@ def _arm_with_circuit(arm, **circuit):
 
 
 def _hydraulics(arm, F, v):
-    return arm.drive.state(arm, F, v)
+    return drive_of(arm).state(arm, F, v)
 
 
 def _chamber_pressures(F, direction, cap_area, annulus_area, p_s, p_t):
@@ -276,14 +276,14 @@ def test_power_maps_equal_diagonal_closed_forms(result):
     np.testing.assert_allclose(result.K_L * off, 0.0, rtol=0, atol=1e-6)  # D off-diag ~1e-17
     np.testing.assert_allclose(result.K * off, 0.0, rtol=0, atol=1e-6)  # same
     assert result.power_pressure == "supply"
-    np.testing.assert_array_equal(result.arm.drive.power_pressure(hyd, "chamber"), hyd.p_in)
+    np.testing.assert_array_equal(drive_of(result.arm).power_pressure(hyd, "chamber"), hyd.p_in)
 
 
 def test_nonlinear_power_map_reduces_to_linear_without_bernoulli(result):
     zero = np.zeros(result.arm.n)
     hyd = dataclasses.replace(result.hyd, bernoulli_cap=zero, bernoulli_rod=zero)
-    P_p = result.arm.drive.power_pressure(hyd, "supply")
-    K_L, K = result.arm.drive.power_maps(result.kin.D, hyd, P_p, result.v)
+    P_p = drive_of(result.arm).power_pressure(hyd, "supply")
+    K_L, K = drive_of(result.arm).power_maps(result.kin.D, hyd, P_p, result.v)
     np.testing.assert_array_equal(K, K_L)
     np.testing.assert_array_equal(K_L, result.K_L)
 
@@ -292,7 +292,7 @@ def test_bernoulli_coefficient_with_half_inch_port(arm, result):
     assert arm.circuit.port_diameter == PORT_D
     port = math.pi * PORT_D**2 / 4
     kb = [RHO * (a**2 - port**2) / (2 * port**2) for a in (A_A, A_B)]
-    cap, rod = arm.drive.bernoulli(arm)
+    cap, rod = drive_of(arm).bernoulli(arm)
     np.testing.assert_allclose(cap, kb[0], rtol=REL)  # one formula, round-off only
     np.testing.assert_allclose(rod, kb[1], rtol=REL)  # same
     hyd = result.hyd
@@ -361,7 +361,7 @@ def test_feasibility_report_equals_its_definition_by_differences(arm):
     feasible, report = feasibility(arm, q, L, hyd)
     joint_lo, joint_hi = q - lo, hi - q
     stroke_lo, stroke_hi = L - arm.closed_length, arm.closed_length + arm.stroke - L
-    p_t, p_s = arm.drive.pressure_bounds
+    p_t, p_s = drive_of(arm).pressure_bounds
     p_lo, p_hi = np.minimum(hyd.pA, hyd.pB) - p_t, p_s - np.maximum(hyd.pA, hyd.pB)
     ok = {
         "joint_limits": (joint_lo >= 0).all(1) & (joint_hi >= 0).all(1),

@@ -61,10 +61,12 @@ QUICK = ["--laps", "1", "--rate", "50"]
 def _no_figures(monkeypatch):
     """The figures take seconds; they are tested in test_plots.py. A stub writes one file."""
 
-    def fake(columns, out_dir, table2=None, executor=None):
+    def fake(columns, out_dir, table2=None, executor=None, meanwhile=None):
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "power.png").write_bytes(b"\x89PNG\r\n\x1a\nnew")
+        if meanwhile is not None:
+            meanwhile()
         return [out_dir / "power.png"]
 
     monkeypatch.setattr("hydromanip.viz.plots.write_figures", fake)
@@ -812,9 +814,14 @@ def previous_run(tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("previous") / "results"
     mp = pytest.MonkeyPatch()
-    mp.setattr("hydromanip.viz.plots.write_figures", lambda cols, d, table2=None, executor=None: (
-        Path(d).mkdir(parents=True, exist_ok=True), (Path(d) / "power.png").write_bytes(b"old"),
-    ))  # fmt: skip
+
+    def old_figures(cols, d, table2=None, executor=None, meanwhile=None):
+        Path(d).mkdir(parents=True, exist_ok=True)
+        (Path(d) / "power.png").write_bytes(b"old")
+        if meanwhile is not None:
+            meanwhile()
+
+    mp.setattr("hydromanip.viz.plots.write_figures", old_figures)
     try:
         assert run_circle_main([*QUICK, "--period", "2", "--no-viewer", "--quiet",
                                 "--out", str(out)]) == 0  # fmt: skip

@@ -24,7 +24,7 @@ from hypothesis.extra.numpy import arrays
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.physics.circuit import ConstantPressure, motion_direction
+from hydromanip.physics.drives import ConstantPressure, drive_of, motion_direction
 from hydromanip.physics.measures import (
     ellipsoid_measures,
     measures_from_singular_values,
@@ -270,7 +270,7 @@ def test_hydraulics_powers_hold_or_are_flagged(arm, data):
     v = data.draw(arrays(float, (N, arm.n), elements=speed))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        hyd = arm.drive.state(arm, F, v)
+        hyd = drive_of(arm).state(arm, F, v)
     for name in ("pA", "pB", "Q", "P_mech", "P_hyd", "P_pump", "K_b"):
         assert np.isfinite(getattr(hyd, name)).all(), name
     p_s, p_t = arm.circuit.supply_pressure, arm.circuit.tank_pressure
@@ -296,7 +296,7 @@ def test_hydraulics_direction_rule_at_rest(arm):
     """v = 0 keeps the last direction; before any motion, the first one; never moving: extend."""
     v = np.array([[0.0, 0.0, 0.0], [0.0, -0.1, 0.0], [0.2, 0.0, 0.0], [0.0, 0.0, 0.0]])
     F = np.full_like(v, 100.0)
-    hyd = arm.drive.state(arm, F, v)
+    hyd = drive_of(arm).state(arm, F, v)
     np.testing.assert_array_equal(hyd.direction[:, 0], [1, 1, 1, 1])
     np.testing.assert_array_equal(hyd.direction[:, 1], [-1, -1, -1, -1])
     np.testing.assert_array_equal(hyd.direction[:, 2], [1, 1, 1, 1])

@@ -14,6 +14,7 @@ from hydromanip.cli import main
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.drives import drive_of
 from hydromanip.physics.kinematics import evaluate
 from hydromanip.studies import workspace_map as wm
 from hydromanip.viz.map_plots import FIGURES
@@ -41,7 +42,7 @@ def _pump(arm, J, D, e):
     """Pump power p_s sum Q for the end-effector velocity e, by the arm's drive model."""
     dq = np.linalg.solve(J, e[..., None])[..., 0]
     v = np.einsum("kij,kj->ki", D, dq)
-    return arm.drive.state(arm, np.zeros_like(v), v).P_pump.sum(axis=1)
+    return drive_of(arm).state(arm, np.zeros_like(v), v).P_pump.sum(axis=1)
 
 
 def test_joint_map_equals_straightforward_measures(arm, jmap):

@@ -25,6 +25,7 @@ from hydromanip import (
     load_robot,
 )
 from hydromanip.cli import main, run_circle_main
+from hydromanip.io.optimize_files import write_outputs
 from hydromanip.studies.correlation import spearman
 from hydromanip.studies.optimize import (
     MEASURE_NAMES,
@@ -33,7 +34,6 @@ from hydromanip.studies.optimize import (
     SearchSettings,
     optimize_placement,
     tilted_normal,
-    write_outputs,
 )
 from hydromanip.studies.summary import per_lap, summarise
 

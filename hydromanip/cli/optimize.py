@@ -109,6 +109,7 @@ def optimize(args: argparse.Namespace) -> int:
     import os
     from dataclasses import replace
 
+    from hydromanip.io.optimize_files import write_outputs
     from hydromanip.io.output import check_writable, result_set
     from hydromanip.physics.trajectory import Circle, Task
     from hydromanip.studies.optimize import (
@@ -117,7 +118,6 @@ def optimize(args: argparse.Namespace) -> int:
         SearchSettings,
         format_report,
         optimize_placement,
-        write_outputs,
     )
     from hydromanip.studies.placement import default_radius
     from hydromanip.viz.optimize_plots import write_optimize_figures

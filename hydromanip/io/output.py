@@ -21,6 +21,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from hydromanip._json import json_safe  # noqa: F401 (re-exported for the writers)
 from hydromanip.errors import OutputError
 
 #: The list of the files of the last complete set, kept in the output directory, so that the
@@ -269,24 +270,6 @@ def read_timeseries(path: str | os.PathLike) -> dict:
 def write_json(path: str | os.PathLike, obj: object) -> Path:
     """Write ``obj`` as indented JSON (no NaN allowed) atomically."""
     return write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
-
-
-def json_safe(obj):
-    """``obj`` as plain JSON: numpy scalars as Python numbers, tuples as lists, dict keys as
-    strings, and every non-finite float as None (null; e.g. an unlimited joint's margins)."""
-    import math
-
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def make_dir(path: str | os.PathLike) -> Path:

@@ -11,7 +11,6 @@ import pinocchio as pin
 from hydromanip.errors import ConfigError, FrameNotFoundError, RobotError
 from hydromanip.model.actuators import ActuatorConfig, Circuit, Cylinder, PinPoint, Rotary
 from hydromanip.model.robot import Robot, check_analysable, frame_id
-from hydromanip.physics.circuit import Drive, drive_model
 
 #: How the physics evaluates an arm: "batch" (numpy over whole batches of samples where the
 #: joint types allow it, Pinocchio's rneaInParallel) or "pinocchio" (one Pinocchio call per
@@ -32,7 +31,8 @@ class Arm:
     Attributes:
         robot: The model, with a frame added for every pin given as link plus xyz.
         actuators: One per moving joint, in model order.
-        circuit: The actuators TOML's ``[circuit]`` table (its drive model: :attr:`drive`).
+        circuit: The actuators TOML's ``[circuit]`` table (its drive model:
+            :func:`hydromanip.physics.drives.drive_of`).
         joint_v: Velocity index of the joint each actuator drives, shape (n,).
         is_cylinder: Mask of the linear actuators, shape (n,).
         base_ids: Pinocchio frame id of each cylinder's base pin (-1 for rotary), shape (n,).
@@ -77,11 +77,6 @@ class Arm:
         """Number of actuators (= moving joints)."""
         return len(self.actuators)
 
-    @property
-    def drive(self) -> Drive:
-        """The drive model of :attr:`circuit` (pressures, flows, powers, power maps)."""
-        return drive_model(self.circuit)
-
 
 def _pin_frame(model: pin.Model, pin_point: PinPoint, name: str, where: str) -> int:
     if pin_point.frame is not None:
@@ -100,12 +95,11 @@ def add_payload(model: pin.Model, frame: str, mass: float) -> None:
 
 
 def _default_rotary(robot: Robot, joint: str, circuit: Circuit) -> Rotary:
-    """A nominal rotary actuator: its URDF effort limit is reached at the largest pressure
-    difference the circuit holds (p_s - p_t for the paper's)."""
+    """A nominal rotary actuator, sized so that its URDF effort limit is reached at the full
+    pressure difference p_s - p_t of the circuit's table (docs/physics.md §3)."""
     model = robot.model
     effort = float(model.effortLimit[model.joints[model.getJointId(joint)].idx_v])
-    lo, hi = drive_model(circuit).pressure_bounds
-    dp = hi - lo
+    dp = circuit.supply_pressure - circuit.tank_pressure
     ok = np.isfinite(effort) and 0 < effort < 1e12
     return Rotary(
         joint=joint, displacement=effort / dp if ok else FALLBACK_DISPLACEMENT, nominal=True

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hydromanip.model.arm import Arm
-from hydromanip.physics.circuit import Hydraulics
+from hydromanip.physics.drives import Hydraulics, drive_of
 from hydromanip.physics.kinematics import evaluate
 
 
@@ -71,7 +71,7 @@ def feasibility(arm: Arm, q: np.ndarray, L: np.ndarray, hyd: Hydraulics) -> tupl
         samples. Units: rad for joints, m for strokes, Pa for pressures (to the drive's
         ``pressure_bounds``).
     """
-    p_lo, p_hi = arm.drive.pressure_bounds
+    p_lo, p_hi = drive_of(arm).pressure_bounds
     cyl, every = np.flatnonzero(arm.is_cylinder), range(arm.n)
     lo_L, hi_L = arm.closed_length[cyl], (arm.closed_length + arm.stroke)[cyl]
     # Per sample by comparisons (x - lo >= 0 exactly when x >= lo), and each margin from the

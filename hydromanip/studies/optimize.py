@@ -26,18 +26,17 @@ Pure computation: no matplotlib (figures are in :mod:`hydromanip.viz.optimize_pl
 from __future__ import annotations
 
 import math
-import os
 import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
+from hydromanip._json import json_safe
 from hydromanip.errors import ConfigError, HydromanipError
-from hydromanip.io.output import json_safe
 from hydromanip.model.arm import Arm
+from hydromanip.physics.drives import drive_of
 from hydromanip.physics.measures import ELLIPSOIDS, MEASURE_NAMES, MEASURES
 from hydromanip.physics.trajectory import Circle, Task
 from hydromanip.studies.correlation import PAPER_TABLE2, spearman
@@ -263,7 +262,7 @@ def normalised_margins(arm: Arm, report: dict) -> np.ndarray:
     strokes = arm.stroke[arm.is_cylinder]
     for side in ("margin_lower", "margin_upper"):
         out.extend((np.array(list(report["strokes"][side].values()), float) / strokes).tolist())
-    p_lo, p_hi = arm.drive.pressure_bounds
+    p_lo, p_hi = drive_of(arm).pressure_bounds
     dp = p_hi - p_lo
     for side in ("margin_lower", "margin_upper"):
         out.extend((np.array(list(report["pressures"][side].values()), float) / dp).tolist())
@@ -1068,23 +1067,6 @@ def candidate_rows(cands: Sequence[Candidate]) -> list[list]:
             ]
         )
     return rows
-
-
-def write_outputs(result: OptimizeResult, out: str | os.PathLike) -> dict:
-    """Write ``summary.json`` and ``candidates.csv`` into ``out``; return the summary."""
-    import csv
-
-    from hydromanip.io.output import atomic_path, write_json
-
-    out = Path(out)
-    summary = result.as_dict()
-    with atomic_path(out / "candidates.csv") as tmp, tmp.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
-        for row in candidate_rows(result.candidates):
-            w.writerow([repr(v) if isinstance(v, float) else v for v in row])
-    write_json(out / "summary.json", summary)
-    return summary
 
 
 def format_report(summary: dict) -> str:

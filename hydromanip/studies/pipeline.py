@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hydromanip.model.arm import Arm
-from hydromanip.physics.circuit import Hydraulics, bernoulli_ratio
+from hydromanip.physics.drives import Hydraulics, bernoulli_ratio, drive_of
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities
 from hydromanip.physics.feasibility import feasibility
 from hydromanip.physics.kinematics import KinematicsBatch, evaluate
@@ -34,7 +34,7 @@ class Result:
         tau: Joint torques [N m], (N, n).
         F: Actuator forces [N], (N, n).
         v: Rod velocities [m/s], (N, n).
-        hyd: Hydraulic state (by ``arm.drive``).
+        hyd: Hydraulic state (by ``drive_of(arm)``).
         K_L: Linear power map [W s/rad], (N, n, n): joint rates to actuator powers.
         K: Nonlinear power map [W s/rad], (N, n, n).
         measures: By prefix of :data:`hydromanip.physics.measures.ELLIPSOIDS`: MVE and MFE of
@@ -67,7 +67,7 @@ class Result:
     @property
     def kb_ratio(self) -> np.ndarray:
         """K_b v^2 / P_p, (N, n): how far the nonlinear power map is from the linear one."""
-        P_p = self.arm.drive.power_pressure(self.hyd, self.power_pressure)
+        P_p = drive_of(self.arm).power_pressure(self.hyd, self.power_pressure)
         return bernoulli_ratio(self.hyd, P_p, self.v)
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -136,7 +136,7 @@ def analyse_trajectory(
     tau = joint_torques(arm, q, dq, ddq)
     F = actuator_forces(kin.D, tau)
     v = rod_velocities(kin.D, dq)
-    drive = arm.drive
+    drive = drive_of(arm)
     hyd = drive.state(arm, F, v)
     P_p = drive.power_pressure(hyd, power_pressure_variant)
     K_L, K = drive.power_maps(kin.D, hyd, P_p, v)

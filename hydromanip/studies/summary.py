@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydromanip.io.output import json_safe
+from hydromanip._json import json_safe
 from hydromanip.physics.measures import ELLIPSOIDS, MEASURES
 from hydromanip.studies.correlation import analyse
 from hydromanip.studies.pipeline import Result

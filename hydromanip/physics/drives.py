@@ -3,7 +3,7 @@ actuators, and the one place each of its assumptions lives.
 
 A drive model is a :class:`Drive`; the paper's is :class:`ConstantPressure` (a constant-pressure
 pump and a symmetric 4-way valve with matched orifices per actuator). Built once per arm from
-its ``[circuit]`` table (:func:`drive_model`, ``Arm.drive``), a drive gives, per sample and per
+its ``[circuit]`` table (:func:`drive_of`), a drive gives, per sample and per
 actuator:
 
 - the chamber pressures pA, pB, the inlet flow Q, the mechanical, inlet-hydraulic and supply
@@ -18,7 +18,7 @@ actuator:
 A new circuit (a load-sensing pump, displacement control, an electric drive) is one new
 subclass here and one line in :func:`drive_model`.
 
-This module imports nothing from the model layer at run time: ``Arm`` builds its drive here.
+
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import numpy as np
 from hydromanip._chunks import chunks
 from hydromanip.errors import ConfigError
 
-if TYPE_CHECKING:  # annotations only: the model layer imports this module
+if TYPE_CHECKING:
     from hydromanip.model.actuators import Circuit
     from hydromanip.model.arm import Arm
 
@@ -322,3 +322,8 @@ def drive_model(circuit: Circuit) -> Drive:
     """The drive model of an actuators TOML's ``[circuit]`` table (the paper's circuit:
     :class:`ConstantPressure`)."""
     return ConstantPressure.from_circuit(circuit)
+
+
+def drive_of(arm: Arm) -> Drive:
+    """The drive model of ``arm`` (of its ``[circuit]`` table)."""
+    return drive_model(arm.circuit)

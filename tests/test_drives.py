@@ -1,4 +1,4 @@
-"""The circuit model (hydromanip.physics.circuit) against relations it does not use: the energy
+"""The circuit model (hydromanip.physics.drives) against relations it does not use: the energy
 balance of the valve (pump = mechanical + orifice losses + power returned to the tank), the
 power map as the signed pump power, and the unloaded power per unit end-effector speed against
 quadratures over the directions of motion."""
@@ -12,7 +12,7 @@ from hydromanip.errors import ConfigError
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.physics.circuit import ConstantPressure
+from hydromanip.physics.drives import ConstantPressure, drive_of
 
 #: Unit round-off of a double (IEEE 754: every +, -, *, / errs by at most U relative).
 U = np.finfo(float).eps / 2
@@ -25,7 +25,7 @@ def arm():
 
 
 def test_the_arm_drive_is_the_constant_pressure_circuit_of_its_toml(arm):
-    drive = arm.drive
+    drive = drive_of(arm)
     assert isinstance(drive, ConstantPressure)
     assert drive.pressure_bounds == (P_T, P_S)
 
@@ -62,8 +62,8 @@ def test_linear_power_map_times_joint_rates_is_the_signed_pump_power(arm):
     D = rng.normal(0, 0.3, (N, arm.n, 3))
     dq = rng.normal(0, 1.0, (N, 3))
     v = np.einsum("kij,kj->ki", D, dq)
-    hyd = arm.drive.state(arm, rng.uniform(-1e4, 1e4, v.shape), v)
-    K_L, K = arm.drive.power_maps(D, hyd, arm.drive.power_pressure(hyd), v)
+    hyd = drive_of(arm).state(arm, rng.uniform(-1e4, 1e4, v.shape), v)
+    K_L, K = drive_of(arm).power_maps(D, hyd, drive_of(arm).power_pressure(hyd), v)
     KLdq = np.einsum("kij,kj->ki", K_L, dq)
     # both sides are sums of 3 products of magnitude <= p_s A_A |D_ij dq_j|: a few U each
     scale = P_S * arm.cap_area * np.einsum("kij,kj->ki", np.abs(D), np.abs(dq))
@@ -75,8 +75,8 @@ def test_unloaded_power_map_is_the_supply_pressure_times_the_cap_area(arm):
     """At rest every actuator counts as extending: K_L = p_s A_A D (the workspace map's)."""
     D = np.random.default_rng(8).normal(size=(50, arm.n, 3))
     zero = np.zeros((50, arm.n))
-    rest = arm.drive.state(arm, zero, zero)
-    K_L, K = arm.drive.power_maps(D, rest, arm.drive.power_pressure(rest, "supply"), zero)
+    rest = drive_of(arm).state(arm, zero, zero)
+    K_L, K = drive_of(arm).power_maps(D, rest, drive_of(arm).power_pressure(rest, "supply"), zero)
     np.testing.assert_array_equal(K_L, P_S * arm.cap_area[None, :, None] * D)
     np.testing.assert_array_equal(K, K_L)  # v = 0: no Bernoulli term
 
@@ -86,13 +86,13 @@ def _pump(arm, G, e):
     v = np.einsum("kim,dm->kdi", G, e)
     N, M, n = v.shape
     flat = v.reshape(-1, n)
-    return arm.drive.state(arm, np.zeros_like(flat), flat).P_pump.sum(axis=1).reshape(N, M)
+    return drive_of(arm).state(arm, np.zeros_like(flat), flat).P_pump.sum(axis=1).reshape(N, M)
 
 
 def test_unloaded_power_per_speed_worst_is_attained_and_never_exceeded(arm):
     rng = np.random.default_rng(11)
     G = rng.normal(size=(40, arm.n, 3))
-    _, worst = arm.drive.unloaded_power_per_speed(arm, G)
+    _, worst = drive_of(arm).unloaded_power_per_speed(arm, G)
     e = rng.normal(size=(3000, 3))
     e /= np.linalg.norm(e, axis=1, keepdims=True)
     # every term is <= p_s A_A,i |g_i|; G e, the sums and norms: fewer than 32 roundings of it
@@ -117,7 +117,7 @@ def test_unloaded_power_per_speed_mean_equals_the_average_over_the_circle(arm):
     on the smooth pieces."""
     rng = np.random.default_rng(12)
     G = rng.normal(size=(6, arm.n, 2))
-    mean, _ = arm.drive.unloaded_power_per_speed(arm, G)
+    mean, _ = drive_of(arm).unloaded_power_per_speed(arm, G)
     M = 2**16
     theta = (np.arange(M) + 0.5) * 2 * np.pi / M
     e = np.stack([np.cos(theta), np.sin(theta)], axis=1)
@@ -133,7 +133,7 @@ def test_unloaded_power_per_speed_mean_equals_the_average_over_the_sphere(arm):
     in phi), with the constant of the 2-D case."""
     rng = np.random.default_rng(13)
     G = rng.normal(size=(3, arm.n, 3))
-    mean, _ = arm.drive.unloaded_power_per_speed(arm, G)
+    mean, _ = drive_of(arm).unloaded_power_per_speed(arm, G)
     M = 1200
     z = -1 + (np.arange(M) + 0.5) * 2 / M
     phi = (np.arange(M) + 0.5) * 2 * np.pi / M
@@ -145,6 +145,6 @@ def test_unloaded_power_per_speed_mean_equals_the_average_over_the_sphere(arm):
 
 def test_unknown_power_pressure_names_the_value_and_the_choices(arm):
     zero = np.zeros((2, arm.n))
-    hyd = arm.drive.state(arm, zero, zero)
+    hyd = drive_of(arm).state(arm, zero, zero)
     with pytest.raises(ConfigError, match=r"power pressure 'pump' is not one of: supply, chamber"):
-        arm.drive.power_pressure(hyd, "pump")
+        drive_of(arm).power_pressure(hyd, "pump")
