@@ -1,4 +1,4 @@
-"""End to end through the command line: the files of DESIGN.md "Interfaces", every run option,
+"""End to end through the command line: the files of docs/physics.md §12, every run option,
 the help text's units, and bad option values (exit status 2, one line, no traceback)."""
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ A_A, A_B = 3.167e-3, 2.6603e-3  # cap and annulus areas [m^2], paper Table 4
 P_S = 7.2e6  # supply pressure [Pa]
 
 _MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
-#: DESIGN.md "Interfaces", in file order, for the 3-joint arm.
+#: docs/physics.md §12, in file order, for the 3-joint arm.
 COLUMNS = (
     ["t"]
     + [f"{p}{i}" for p in ("q", "dq", "ddq") for i in (1, 2, 3)]
@@ -73,7 +73,7 @@ def test_default_run_writes_summary_and_figures(default_run, summary):
     assert len(summary["analysis"]["correlations"]) > 0
     assert {row["measure"] for row in summary["analysis"]["table2"]} == set(_MEASURES)
     assert summary["feasibility"]["feasible"] is True
-    assert summary["max_tracking_error_m"] < 1e-6  # DESIGN.md: "well under 1e-6 m"
+    assert summary["max_tracking_error_m"] < 1e-6  # docs/physics.md §4.2: well under 1e-6 m
     figures = sorted((out / "figures").glob("*.png"))
     assert figures
     for fig in figures:
@@ -177,7 +177,7 @@ def test_circle_options_shape_the_path(custom_runs):
     assert np.all(turn > 0)
     # the arm follows it
     x = np.stack([cols[a] for a in "xyz"], 1)
-    assert np.abs(x - x_ref).max() < 1e-6  # DESIGN.md's tracking bound
+    assert np.abs(x - x_ref).max() < 1e-6  # docs/physics.md §4.2's tracking bound
 
 
 def test_chamber_power_pressure_option_uses_inlet_chamber_pressure(custom_runs):

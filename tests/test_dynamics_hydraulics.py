@@ -23,11 +23,11 @@ from hydromanip.studies.pipeline import analyse_circle
 
 L1, L2, L3 = 0.133, 0.549, 0.342  # link lengths [m], paper Table 3
 M1, M2, M3 = 7.3, 22.5, 15.7  # link masses [kg], paper Table 3
-G = 9.81  # [m/s^2], DESIGN.md
+G = 9.81  # [m/s^2], docs/physics.md §5
 A_A, A_B = 3.167e-3, 2.6603e-3  # cap and annulus areas [m^2], paper Table 4
 P_S = 7.2e6  # supply pressure [Pa], paper Table 4
 RHO = 847.16  # oil density [kg/m^3], paper Table 4
-PORT_D = 0.0127  # default port diameter [m] (1/2 inch, DESIGN.md)
+PORT_D = 0.0127  # default port diameter [m] (1/2 inch, docs/physics.md §6.6)
 
 # Sums and products of a handful of doubles, each ~1e-16 relative: 1e-9 relative is the
 # brief's bound and leaves 6 orders of magnitude for accumulated round-off.
@@ -159,7 +159,7 @@ def test_actuator_forces_invert_virtual_work_for_random_moment_arms():
 
 
 def _pressures_oracle(F, direction, p_s, p_t):
-    """Solve the two linear equations of DESIGN.md directly (np.linalg.solve per sample):
+    """Solve the two linear equations of docs/physics.md §6.2 directly (np.linalg.solve per sample):
     force balance pA A_A - pB A_B = F and the matched-orifice relation of the direction."""
     r2 = (A_A / A_B) ** 2
     out = np.empty((len(F), 2))
@@ -347,7 +347,8 @@ def test_forces_beyond_the_valve_range_are_flagged_infeasible(arm, v, p_t):
 
 def test_feasibility_report_equals_its_definition_by_differences(arm):
     """The margins are min over samples of (x - lower) and (upper - x), the flags x - lower >= 0
-    and upper - x >= 0 per sample (DESIGN.md's definition, formed difference by difference);
+    and upper - x >= 0 per sample (docs/physics.md §10's definition, formed difference by
+    difference);
     the function's comparisons and extreme-sample margins give exactly the same numbers."""
     from hydromanip.physics.feasibility import feasibility
 

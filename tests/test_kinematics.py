@@ -56,7 +56,7 @@ def cylinder_eq23(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def test_random_configurations_are_inside_joint_limits(arm, qs):
     assert np.all(qs >= arm.lower) and np.all(qs <= arm.upper)
-    # the limits are DESIGN.md's: [-27.5, 27.5], [-75, 15], [10, 140] deg
+    # the limits of docs/physics.md §2: [-27.5, 27.5], [-75, 15], [10, 140] deg
     assert np.degrees(arm.lower) == pytest.approx([-27.5, -75.0, 10.0], abs=1e-9)  # deg round-off
     assert np.degrees(arm.upper) == pytest.approx([27.5, 15.0, 140.0], abs=1e-9)  # deg round-off
 

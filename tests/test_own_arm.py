@@ -122,6 +122,6 @@ def test_actuators_file_beside_the_robot_file_is_the_default():
     assert default_actuators(URDF) == TOML
     assert default_actuators(None) == default_actuators(DEFAULT_ROBOT) == DEFAULT_ACTUATORS
     assert default_actuators("ur5") is None
-    paper = load(DEFAULT_ACTUATORS)  # DESIGN.md "Trajectory": the default circle
+    paper = load(DEFAULT_ACTUATORS)  # docs/physics.md §4.1: the default circle
     assert paper.task_center == (0.8, 0.0, 0.0) and paper.task_radius == 0.08
     assert load(TOML).task_center is None

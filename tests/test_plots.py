@@ -44,7 +44,8 @@ TABLE2[3] = {**TABLE2[3], "spearman_linear": None, "found_sign_linear": None}
 
 
 def make_ts(n_joints: int = 3, seed: int = 0) -> dict[str, np.ndarray]:
-    """Return a seeded synthetic run with n joints and n cylinders, named as in DESIGN.md."""
+    """Return a seeded synthetic run with n joints and n cylinders, named as in
+    docs/physics.md §12."""
     rng = np.random.default_rng(seed)
     t = np.arange(N_SAMPLES) * 0.016
     w = 2 * np.pi / 4.0

@@ -1,6 +1,6 @@
 """The paper's arm as URDF: Pinocchio and yourdfpy read the same model, and it holds the paper's
-data (Table 3 masses, rod inertias, DESIGN.md's joint limits); the ``urdf`` subcommand and the
-missing-frame error."""
+data (Table 3 masses, rod inertias, docs/physics.md §2's joint limits); the ``urdf`` subcommand
+and the missing-frame error."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from hydromanip.model.robot import load_robot
 
 #: Paper Table 3: link -> (length [m], mass [kg]).
 TABLE3 = {"link1": (0.133, 7.3), "link2": (0.549, 22.5), "link3": (0.342, 15.7)}
-ROD_RADIUS = 0.03  # [m], DESIGN.md: links are uniform solid rods of this radius
-#: DESIGN.md's joint limits [deg].
+ROD_RADIUS = 0.03  # [m], docs/physics.md §2: links are uniform solid rods of this radius
+#: The joint limits of docs/physics.md §2 [deg].
 LIMITS_DEG = {"joint1": (-27.5, 27.5), "joint2": (-75.0, 15.0), "joint3": (10.0, 140.0)}
 
 # Both parsers read the same decimal strings from the URDF into doubles, and Pinocchio only

@@ -65,7 +65,7 @@ def test_closed_form_ik_inverts_eq21(arm, circle):
 
 
 # The RK4 resolved-rate loop with feedback k = 20/s keeps the drift at the 1e-11 m level on
-# the default circle; DESIGN.md asks for "well under 1e-6 m", the bound checked here.
+# the default circle; docs/physics.md §4.2 asks for well under 1e-6 m, the bound checked here.
 TRACK_TOL_M = 1e-6
 # The closed-form IK is exact and |J^-1| <= 4.6 rad/m on the default path, so a position error
 # e maps to a joint error <= 4.6 e: the measured ~1e-11 m gives ~5e-11 rad; 1e-6 rad is the

@@ -12,7 +12,7 @@
 
   Joint limits: the paper gives spans (55, 90, 130 deg), not limits. They are placed so that no
   cylinder passes through a zero moment arm (dL/dq = 0) inside its range:
-  q1 in [-27.5, 27.5], q2 in [-75, 15], q3 in [10, 140] deg (../shared/DESIGN.md "The arm").
+  q1 in [-27.5, 27.5], q2 in [-75, 15], q3 in [10, 140] deg (docs/physics.md §2 of the hydromanip repository).
 
   Cylinders (eq. 23): each is pinned on the parent link at distance a1 from the joint axis and on
   the child link at distance a2, so L(q) = sqrt(a1^2 + a2^2 + 2 a1 a2 cos(q + phi)). The macro

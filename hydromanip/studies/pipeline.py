@@ -71,7 +71,7 @@ class Result:
         return bernoulli_ratio(self.hyd, P_p, self.v)
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The timeseries columns of DESIGN.md "Interfaces", in file order, SI units."""
+        """The timeseries columns of docs/physics.md §12, in file order, SI units."""
         tr, kin, hyd = self.traj, self.kin, self.hyd
         cols: dict[str, np.ndarray] = {"t": tr.t}
 

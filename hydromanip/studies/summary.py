@@ -38,7 +38,7 @@ def stroke_joint_ranges_deg(result: Result) -> list[dict]:
 
 
 def summarise(result: Result, config: dict) -> dict:
-    """A JSON-serialisable summary of ``result`` (see DESIGN.md "Interfaces").
+    """A JSON-serialisable summary of ``result`` (docs/physics.md §12; energies §7.2).
 
     Non-finite numbers (the limits and margins of an unlimited joint) are written as null.
     """

@@ -5,7 +5,7 @@ through ``matplotlib.pyplot``, so importing or using this module opens no window
 and leaves the caller's matplotlib backend alone (it works in a notebook, on a
 headless server and under any ``MPLBACKEND``).
 
-The input is the run's timeseries as columns named exactly as in DESIGN.md
+The input is the run's timeseries as columns named exactly as in docs/physics.md §12
 ("Interfaces the checks rely on"), SI units. The plots convert at the edge:
 angles to degrees, forces to kN, pressures to MPa, powers to kW. The number of
 joints and cylinders is read from the columns (``q1, q2, ...`` until one is
@@ -436,7 +436,7 @@ def build_figure(
 
     Args:
         name: One of :data:`FIGURE_NAMES`, e.g. ``"measures.png"``.
-        ts: The timeseries columns, named as in DESIGN.md, SI units.
+        ts: The timeseries columns, named as in docs/physics.md §12, SI units.
         table2: Rows of the paper's Table 2 beside the signs found (see
             :func:`write_figures`); only ``"correlation.png"`` uses it.
 
@@ -478,10 +478,9 @@ def write_figures(
     an earlier run is removed, so the directory always shows one run.
 
     Args:
-        ts: The timeseries columns, named as in DESIGN.md ("Interfaces the
-            checks rely on"), SI units. Joints and cylinders are counted from
-            the columns present; missing columns skip the lines and panels
-            they feed.
+        ts: The timeseries columns, named as in docs/physics.md §12, SI units. Joints
+            and cylinders are counted from the columns present; missing columns skip the
+            lines and panels they feed.
         out_dir: Directory to write into; created if missing.
         table2: Rows with keys ``"measure"``, ``"paper_sign"`` (+1/-1),
             ``"found_sign_linear"``, ``"found_sign_nonlinear"``,

@@ -12,7 +12,7 @@ This module is pure computation: it never imports meshcat, zmq or a browser. It 
 
 The live viewer (:mod:`hydromanip.viz.viewer`) sends the very same commands to a Meshcat server.
 
-Ellipsoids (DESIGN.md "Measures"), each drawn at the end effector as a unit sphere under the
+Ellipsoids (docs/physics.md §9), each drawn at the end effector as a unit sphere under the
 transform ``[U diag(s r), x]``: U the left singular vectors of the mapping (a proper rotation),
 r its semi-axes and s the drawing scale of that ellipsoid [m drawn per unit]:
 
