@@ -308,13 +308,13 @@ class ConstantPressure(Drive):
         m = G.shape[2]
         A_A, A_B = np.asarray(arm.cap_area, float), np.asarray(arm.annulus_area, float)
         e_abs = math.gamma(m / 2) / (math.sqrt(math.pi) * math.gamma((m + 1) / 2))
-        norms = np.linalg.norm(G, axis=2)
+        norms = np.sqrt(np.einsum("Nim,Nim->Ni", G, G))
         mean = self.supply_pressure * e_abs * norms @ ((A_A + A_B) / 2)
         # row k: c_i = A_A,i where bit i of k is set (extension), -A_B,i elsewhere
         bits = (np.arange(2 ** len(A_A))[:, None] >> np.arange(len(A_A))) & 1
         choices = np.where(bits == 1, A_A, -A_B)
-        W = np.einsum("ci,Nim->Ncm", choices, G)
-        worst = self.supply_pressure * np.linalg.norm(W, axis=2).max(axis=1)
+        W = choices @ G  # (N, 2^n, m)
+        worst = self.supply_pressure * np.sqrt(np.einsum("Ncm,Ncm->Nc", W, W).max(axis=1))
         return mean, worst
 
 

@@ -37,7 +37,8 @@ import numpy as np
 from hydromanip._chunks import chunks
 from hydromanip.errors import ConfigError
 from hydromanip.model.arm import Arm
-from hydromanip.physics.batch import add, as_array, mul
+from hydromanip.physics.batch import as_array
+from hydromanip.physics.drives import drive_of
 from hydromanip.physics.ik import solve_position
 from hydromanip.physics.kinematics import chain_of, evaluate, evaluate_chunk, task_rows
 from hydromanip.physics.measures import singular_values_and_det, unit_ball_volume
@@ -96,71 +97,42 @@ class WorkspaceMap:
         return self.reachable.shape
 
 
+def _inverse_3x3(J: np.ndarray) -> np.ndarray:
+    """J^-1 of each 3x3 matrix of ``J`` (N, 3, 3) by the adjugate: with columns a, b, c of J,
+    the rows of J^-1 are b x c, c x a, a x b over det J = a . (b x c) (inf/nan where J is
+    singular; the caller masks those)."""
+    a, b, c = J[:, :, 0], J[:, :, 1], J[:, :, 2]
+    rows = np.stack([np.cross(b, c), np.cross(c, a), np.cross(a, b)], axis=1)
+    return rows / np.einsum("ni,ni->n", a, rows[:, 0])[:, None, None]
+
+
 def _pump_and_measures(arm: Arm, k: dict, n: int, near: float) -> dict[str, np.ndarray]:
-    """The map's fields for one chunk of :func:`hydromanip.physics.kinematics.evaluate_chunk`."""
-    na, nv = arm.n, arm.model.nv
-    J = np.empty((3, 3, n))
-    for r in range(3):
-        for c in range(3):
-            J[r, c] = k["J"][r][c]
-    Jv = J.transpose(2, 0, 1)
-    s, det = singular_values_and_det(Jv)
-    s1, s3 = s[:, 0], s[:, 2]
-    out = {}
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        iso = np.where(s1 > 0, s3 / s1, 0.0)
-        w = np.abs(det)
-        c3 = unit_ball_volume(3)
-        out["mve_isotropy"] = iso
-        out["mve_yoshikawa"] = c3 * w
+    """The map's fields for one chunk of :func:`hydromanip.physics.kinematics.evaluate_chunk`:
+    the measures of J and of the unloaded K_L (every actuator extending, P_p the supply
+    pressure: docs/physics.md §8), and the drive's supply power per unit end-effector speed
+    (:meth:`hydromanip.physics.drives.Drive.unloaded_power_per_speed`)."""
+    J = np.stack([np.stack([as_array(v, n) for v in row], axis=-1) for row in k["J"]], axis=1)
+    D = np.stack([np.stack([as_array(v, n) for v in row], axis=-1) for row in k["D"]], axis=1)
+    s, det = singular_values_and_det(J)
+    iso = np.where(s[:, 0] > 0, s[:, 2] / s[:, 0], 0.0)
+    w = np.abs(det)
+    c3 = unit_ball_volume(3)
+    out = {"mve_isotropy": iso, "mve_yoshikawa": c3 * w}
+    with np.errstate(divide="ignore"):
         out["mfe_yoshikawa"] = np.where(w > 0, c3 / w, np.inf)
-        # K_L = diag(p_s A_A) D: D is diagonal for the paper's arm; in general, the SVD
-        p_s = arm.circuit.supply_pressure
-        KL = np.empty((na, nv, n))
-        for i in range(na):
-            for c in range(nv):
-                KL[i, c] = as_array(mul(p_s * float(arm.cap_area[i]), k["D"][i][c]), n)
-        sk, dk = singular_values_and_det(KL.transpose(2, 0, 1))
-        out["mpe_isotropy"] = np.where(sk[:, 0] > 0, sk[:, -1] / sk[:, 0], 0.0)
-        out["mpe_yoshikawa"] = unit_ball_volume(min(na, nv)) * np.abs(dk)
-        # J^-1 by the adjugate: G = D J^-1, rows g_i = dv_i / dx (rod speed per task speed)
-        adj = [[None] * 3 for _ in range(3)]
-        for i in range(3):
-            for j in range(3):
-                r0, r1 = [x for x in range(3) if x != j]
-                c0, c1 = [x for x in range(3) if x != i]
-                minor = J[r0, c0] * J[r1, c1] - J[r0, c1] * J[r1, c0]
-                adj[i][j] = minor if (i + j) % 2 == 0 else -minor
-        inv_det = 1.0 / det
-        Jinv = [[adj[i][j] * inv_det for j in range(3)] for i in range(3)]
-        G = [
-            [
-                as_array(
-                    add(
-                        add(mul(k["D"][i][0], Jinv[0][j]), mul(k["D"][i][1], Jinv[1][j])),
-                        mul(k["D"][i][2], Jinv[2][j]),
-                    ),
-                    n,
-                )
-                for j in range(3)
-            ]
-            for i in range(na)
-        ]
-        A_A, A_B = arm.cap_area, arm.annulus_area
-        norms = [np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) for g in G]
-        mean = sum((float(A_A[i]) + float(A_B[i])) / 2 * norms[i] for i in range(na))
-        out["pump_mean"] = p_s * 0.5 * mean  # E|cos| = 1/2 over the unit sphere in 3-D
-        worst = np.zeros(n)
-        for choice in range(2**na):
-            w3 = [0.0, 0.0, 0.0]
-            for i in range(na):
-                ci = float(A_A[i]) if choice >> i & 1 else -float(A_B[i])
-                w3 = [w3[a] + ci * G[i][a] for a in range(3)]
-            np.maximum(worst, np.sqrt(w3[0] ** 2 + w3[1] ** 2 + w3[2] ** 2), out=worst)
-        out["pump_worst"] = p_s * worst
-        singular = ~(np.isfinite(worst) & (w > 0))
-        for name in ("pump_worst", "pump_mean"):
-            out[name] = np.where(singular, np.inf, out[name])
+    drive = drive_of(arm)
+    rest = drive.state(arm, np.zeros((n, arm.n)), np.zeros((n, arm.n)))
+    K_L, _ = drive.power_maps(D, rest, drive.power_pressure(rest), np.zeros((n, arm.n)))
+    sk, dk = singular_values_and_det(K_L)
+    out["mpe_isotropy"] = np.where(sk[:, 0] > 0, sk[:, -1] / sk[:, 0], 0.0)
+    out["mpe_yoshikawa"] = unit_ball_volume(min(K_L.shape[1:])) * np.abs(dk)
+    # G = D J^-1, the rod speed per unit task velocity; singular J: inf below
+    singular = ~(np.isfinite(det) & (w > 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        G = D @ _inverse_3x3(J)
+    mean, worst = drive.unloaded_power_per_speed(arm, G)
+    out["pump_mean"] = np.where(singular, np.inf, mean)
+    out["pump_worst"] = np.where(singular, np.inf, worst)
     out["near_singular"] = iso < near
     L = np.stack([as_array(v, n) for v in k["L"]])
     cyl = arm.is_cylinder
