@@ -3,10 +3,16 @@
 A file holds one ``[circuit]`` table and one ``[[actuators]]`` entry per driven joint::
 
     [circuit]
-    supply_pressure = 7.2e6   # p_s [Pa]
+    kind = "constant_pressure"  # or load_sensing, displacement_control, electric
+    supply_pressure = 7.2e6   # p_s [Pa] (the relief setting of the other hydraulic drives)
     tank_pressure = 0.0       # p_t [Pa]
     density = 847.16          # rho [kg/m^3]
     port_diameter = 0.0127    # [m]
+    margin = 1.5e6            # load_sensing: pressure margin above the highest need [Pa]
+    standby_pressure = 2.0e6  # load_sensing: lowest pump pressure [Pa]
+    pump_efficiency = 1.0     # displacement_control: eta (0, 1]
+    recuperation = false      # displacement_control: the pumps take braking power back
+    regeneration = false      # electric: the motors feed braking power back
 
     [[actuators]]
     joint = "joint2"
@@ -23,6 +29,14 @@ A file holds one ``[circuit]`` table and one ``[[actuators]]`` entry per driven 
     kind = "rotary"
     displacement = 2.0e-5     # [m^3/rad]
 
+    [[actuators]]             # optional: the motor of a joint for kind = "electric"
+    joint = "wrist"
+    kind = "electric"
+    gear_ratio = 100.0        # G [-]
+    torque_constant = 0.15    # k_t [N m/A]
+    resistance = 0.05         # R [ohm], >= 0
+    gear_efficiency = 0.9     # eta_g (0, 1]
+
     [task]                    # optional: the arm's default circle
     center = [0.8, 0.0, 0.0]  # [m]
     radius = 0.08             # [m]
@@ -33,13 +47,19 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from hydromanip.errors import ConfigError, TOMLSyntaxError, UnknownKeyError, closest
 from hydromanip.model._inputs import TOML_FILE_CAP, read_regular
 
-_CIRCUIT_KEYS = ("supply_pressure", "tank_pressure", "density", "port_diameter")
+#: The drives a ``[circuit]`` table may select (``kind``); the models: hydromanip.physics.drives.
+CIRCUIT_KINDS = ("constant_pressure", "load_sensing", "displacement_control", "electric")
+_PRESSURE_KEYS = ("supply_pressure", "tank_pressure", "density", "port_diameter")
+_DRIVE_KEYS = ("margin", "standby_pressure", "pump_efficiency")
+_SWITCH_KEYS = ("recuperation", "regeneration")
+_CIRCUIT_KEYS = ("kind", *_PRESSURE_KEYS, *_DRIVE_KEYS, *_SWITCH_KEYS)
+_MOTOR_KEYS = ("joint", "kind", "gear_ratio", "torque_constant", "resistance", "gear_efficiency")
 _CYLINDER_KEYS = (
     "joint",
     "kind",
@@ -55,20 +75,56 @@ _PIN_KEYS = ("frame", "link", "xyz")
 
 
 @dataclass(frozen=True)
-class Circuit:
-    """The supply side of the circuit (paper Table 4).
+class Motor:
+    """An electric motor and gearbox on a joint (``kind = "electric"`` in ``[[actuators]]``;
+    docs/physics.md, "Drives").
 
     Attributes:
-        supply_pressure: Constant pump pressure p_s [Pa].
-        tank_pressure: Return pressure p_t [Pa].
+        joint: Name of the joint it drives.
+        gear_ratio: G, motor speed per joint speed [-], > 0.
+        torque_constant: k_t [N m/A], > 0.
+        resistance: Winding resistance R [ohm], >= 0.
+        gear_efficiency: eta_g in (0, 1].
+    """
+
+    joint: str
+    gear_ratio: float
+    torque_constant: float
+    resistance: float
+    gear_efficiency: float
+
+
+@dataclass(frozen=True)
+class Circuit:
+    """The drive of the arm: the supply side of the circuit (paper Table 4) and which drive
+    model uses it (docs/physics.md, "Drives").
+
+    Attributes:
+        supply_pressure: Constant pump pressure p_s [Pa]; the relief setting of the
+            load-sensing and displacement-controlled drives.
+        tank_pressure: Return pressure p_t [Pa] (the charge pressure of displacement control).
         density: Oil density rho [kg/m^3].
         port_diameter: Diameter of each cylinder port [m] (the paper gives none; 1/2 inch).
+        kind: The drive model, one of :data:`CIRCUIT_KINDS`.
+        margin: Load sensing: pump pressure above the highest actuator need [Pa], >= 0.
+        standby_pressure: Load sensing: lowest pump pressure [Pa], in (p_t, p_s].
+        pump_efficiency: Displacement control: pump/motor efficiency eta in (0, 1].
+        recuperation: Displacement control: braking power goes back to the prime mover.
+        regeneration: Electric: braking power goes back to the source.
+        motors: The electric motors the file names (joints without one get nominal ones).
     """
 
     supply_pressure: float = 7.2e6
     tank_pressure: float = 0.0
     density: float = 847.16
     port_diameter: float = 0.0127
+    kind: str = "constant_pressure"
+    margin: float = 1.5e6
+    standby_pressure: float = 2.0e6
+    pump_efficiency: float = 1.0
+    recuperation: bool = False
+    regeneration: bool = False
+    motors: tuple[Motor, ...] = ()
 
     @property
     def port_area(self) -> float:
@@ -194,16 +250,48 @@ def _pin(table: object, where: str) -> PinPoint:
     return PinPoint(link=_name(table, "link", where), xyz=point)
 
 
-def _circuit(table: dict, where: str) -> Circuit:
+def _fraction(table: dict, key: str, where: str) -> float:
+    """An efficiency in (0, 1]."""
+    value = _number(table, key, where)
+    if value > 1:
+        raise ConfigError(f"{where}: {key} must be in (0, 1], got {value}")
+    return value
+
+
+def _switch(table: dict, key: str, where: str) -> bool:
+    value = table[key]
+    if not isinstance(value, bool):
+        raise ConfigError(f"{where}: {key} must be true or false, got {value!r}")
+    return value
+
+
+def _kind(table: dict, where: str) -> str:
+    kind = table["kind"]
+    if kind not in CIRCUIT_KINDS:
+        hint = closest(kind, CIRCUIT_KINDS) if isinstance(kind, str) else ""
+        raise ConfigError(f"{where}: kind {kind!r} is not one of: {', '.join(CIRCUIT_KINDS)}{hint}")
+    return kind
+
+
+def _circuit_value(table: dict, key: str, where: str):
+    if key == "kind":
+        return _kind(table, where)
+    if key in _SWITCH_KEYS:
+        return _switch(table, key, where)
+    if key == "pump_efficiency":
+        return _fraction(table, key, where)
+    return _number(table, key, where, positive=key not in ("tank_pressure", "margin"))
+
+
+def circuit_with(base: Circuit, table: dict, where: str) -> Circuit:
+    """``base`` with the ``[circuit]`` keys of ``table`` (TOML values) set, validated as in a
+    file: unknown keys, wrong types, non-positive pressures, efficiencies outside (0, 1].
+
+    Raises:
+        ConfigError: On the first bad key or value, naming it.
+    """
     _check_keys(table, _CIRCUIT_KEYS, where)
-    defaults = Circuit()
-    values = {
-        key: _number(table, key, where, positive=key != "tank_pressure")
-        if key in table
-        else getattr(defaults, key)
-        for key in _CIRCUIT_KEYS
-    }
-    circuit = Circuit(**values)
+    circuit = replace(base, **{key: _circuit_value(table, key, where) for key in table})
     if circuit.supply_pressure <= circuit.tank_pressure:
         raise ConfigError(
             f"{where}: supply_pressure ({circuit.supply_pressure} Pa) must exceed "
@@ -211,10 +299,31 @@ def _circuit(table: dict, where: str) -> Circuit:
         )
     if circuit.tank_pressure < 0:
         raise ConfigError(f"{where}: tank_pressure must be >= 0 Pa, got {circuit.tank_pressure}")
+    if circuit.margin < 0:
+        raise ConfigError(f"{where}: margin must be >= 0 Pa, got {circuit.margin}")
+    if not circuit.tank_pressure < circuit.standby_pressure <= circuit.supply_pressure:
+        raise ConfigError(
+            f"{where}: standby_pressure ({circuit.standby_pressure} Pa) must be above "
+            f"tank_pressure and at most supply_pressure ({circuit.supply_pressure} Pa)"
+        )
     return circuit
 
 
-def _actuator(table: object, where: str, circuit: Circuit) -> Actuator:
+def _motor(table: dict, where: str, joint: str) -> Motor:
+    _check_keys(table, _MOTOR_KEYS, where)
+    resistance = _number(table, "resistance", where, positive=False)
+    if resistance < 0:
+        raise ConfigError(f"{where}: resistance must be >= 0 ohm, got {resistance}")
+    return Motor(
+        joint=joint,
+        gear_ratio=_number(table, "gear_ratio", where),
+        torque_constant=_number(table, "torque_constant", where),
+        resistance=resistance,
+        gear_efficiency=_fraction(table, "gear_efficiency", where),
+    )
+
+
+def _actuator(table: object, where: str, circuit: Circuit) -> Actuator | Motor:
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: expected a table, got {table!r}")
     kind = table.get("kind", "cylinder")
@@ -224,9 +333,12 @@ def _actuator(table: object, where: str, circuit: Circuit) -> Actuator:
     if kind == "rotary":
         _check_keys(table, _ROTARY_KEYS, where)
         return Rotary(joint=joint, displacement=_number(table, "displacement", where))
+    if kind == "electric":
+        return _motor(table, where, joint)
     if kind != "cylinder":
-        hint = closest(kind, ("cylinder", "rotary")) if isinstance(kind, str) else ""
-        raise ConfigError(f"{where}: kind {kind!r} is not one of: cylinder, rotary{hint}")
+        kinds = ("cylinder", "rotary", "electric")
+        hint = closest(kind, kinds) if isinstance(kind, str) else ""
+        raise ConfigError(f"{where}: kind {kind!r} is not one of: {', '.join(kinds)}{hint}")
     _check_keys(table, _CYLINDER_KEYS, where)
     for key in ("base", "rod"):
         if key not in table:
@@ -274,8 +386,12 @@ def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
 
     Raises:
         ConfigError: On a syntax error (with its line), an unknown key (with the closest valid
-            one), a non-positive area or stroke, a rod area not below the cap area, or a supply
-            pressure not above the tank pressure.
+            one), a non-positive area or stroke, a rod area not below the cap area, a supply
+            pressure not above the tank pressure, an unknown drive kind, an efficiency outside
+            (0, 1] or a non-positive gear ratio or torque constant.
+
+    A joint may have one hydraulic actuator (cylinder or rotary) and one electric motor: the
+    ``[circuit]`` kind chooses which drives it; the motors go to ``circuit.motors``.
     """
     try:
         data = tomllib.loads(text)
@@ -286,21 +402,24 @@ def parse_actuators(text: str, source: str = "<string>") -> ActuatorConfig:
             f"{source}: TOML syntax error: {exc}; fix the file there", source, line, column
         ) from None
     _check_keys(data, ("circuit", "actuators", "task"), source)
-    circuit = _circuit(data.get("circuit", {}), f"{source} [circuit]")
+    circuit = circuit_with(Circuit(), data.get("circuit", {}), f"{source} [circuit]")
     center, radius = _task(data.get("task", {}), f"{source} [task]")
     entries = data.get("actuators", [])
     if not isinstance(entries, list):
         raise ConfigError(f"{source}: 'actuators' must be an array of tables ([[actuators]])")
-    actuators = tuple(
+    parsed = [
         _actuator(entry, f"{source} [[actuators]] #{i + 1}", circuit)
         for i, entry in enumerate(entries)
-    )
-    joints = [a.joint for a in actuators]
-    for name in joints:
-        if joints.count(name) > 1:
-            raise ConfigError(f"{source}: joint {name!r} has more than one actuator; keep one")
+    ]
+    actuators = tuple(a for a in parsed if not isinstance(a, Motor))
+    motors = tuple(a for a in parsed if isinstance(a, Motor))
+    for group, what in ((actuators, "hydraulic actuator"), (motors, "electric motor")):
+        joints = [a.joint for a in group]
+        for name in joints:
+            if joints.count(name) > 1:
+                raise ConfigError(f"{source}: joint {name!r} has more than one {what}; keep one")
     return ActuatorConfig(
-        circuit=circuit,
+        circuit=replace(circuit, motors=motors),
         actuators=actuators,
         source=source,
         task_center=center,

@@ -34,8 +34,9 @@ class Result:
         tau: Joint torques [N m], (N, n).
         F: Actuator forces [N], (N, n).
         v: Rod velocities [m/s], (N, n).
-        hyd: Hydraulic state (by ``drive_of(arm)``).
-        K_L: Linear power map [W s/rad], (N, n, n): joint rates to actuator powers.
+        hyd: State of the drive (by ``drive_of(arm)``): pressures, source power, losses.
+        K_L: Linear power map [W s/rad], (N, n, n): joint rates to actuator source powers
+            (docs/physics.md (P62)).
         K: Nonlinear power map [W s/rad], (N, n, n).
         measures: By prefix of :data:`hydromanip.physics.measures.ELLIPSOIDS`: MVE and MFE of
             J, MPE of K_L and nonlinear MPE of K (the joint-space power maps, not the scene's
@@ -103,6 +104,14 @@ class Result:
         cols["det_J"] = self.det_J
         cols["det_KL"] = self.det_KL
         cols["feasible"] = self.feasible.astype(int)
+        # the drive's source power and losses (docs/physics.md, "Drives"); p_supply NaN where
+        # the drive has no single pump pressure
+        numbered("P_supply", hyd.P_supply)
+        cols["P_supply"] = hyd.P_supply.sum(axis=1)
+        p_supply = hyd.p_supply
+        cols["p_supply"] = np.full(len(tr.t), np.nan) if p_supply is None else p_supply
+        for kind, loss in hyd.losses.items():
+            cols[f"P_loss_{kind}"] = loss.sum(axis=1)
         return cols
 
 
@@ -137,9 +146,9 @@ def analyse_trajectory(
     F = actuator_forces(kin.D, tau)
     v = rod_velocities(kin.D, dq)
     drive = drive_of(arm)
-    hyd = drive.state(arm, F, v)
+    hyd = drive.state(arm, F, v, tau=tau[:, arm.joint_v], dq=dq[:, arm.joint_v])
     P_p = drive.power_pressure(hyd, power_pressure_variant)
-    K_L, K = drive.power_maps(kin.D, hyd, P_p, v)
+    K_L, K = drive.power_maps(drive.rate_map(arm, kin.D), hyd, P_p, v)
     feasible, report = feasibility(arm, q, kin.L, hyd)
     mve, mfe, det_J = _measures(kin.J, ("velocity", "force"))
     mpe, det_KL = _measures(K_L, ("velocity",))

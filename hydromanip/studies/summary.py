@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hydromanip._json import json_safe
+from hydromanip.physics.drives import LOSS_KINDS
 from hydromanip.physics.measures import ELLIPSOIDS, MEASURES
 from hydromanip.studies.correlation import analyse
 from hydromanip.studies.pipeline import Result
@@ -49,7 +50,7 @@ def summarise(result: Result, config: dict) -> dict:
         "det_J": cols["det_J"],
         "det_KL": cols["det_KL"],
     }
-    analysis = analyse(measures, cols["P_pump"], result.circle.rate)
+    analysis = analyse(measures, cols["P_supply"], result.circle.rate)
     singular = {p: int(result.measures[p].singular.sum()) for p in ELLIPSOIDS}
     return json_safe(
         {
@@ -62,13 +63,19 @@ def summarise(result: Result, config: dict) -> dict:
                 "pump": per_lap(cols["P_pump"], result),
                 "valve_loss": per_lap(hyd.valve_loss.sum(axis=1), result),
                 "pump_per_actuator": [per_lap(p, result) for p in hyd.P_pump.T],
+                # the drive's source (docs/physics.md, "Drives"): supply = mechanical + losses
+                "supply": per_lap(cols["P_supply"], result),
+                "supply_per_actuator": [per_lap(p, result) for p in hyd.P_supply.T],
+                "losses": {k: per_lap(cols[f"P_loss_{k}"], result) for k in LOSS_KINDS},
             },
             "peak_power_W": {
                 "mechanical": float(np.abs(cols["P_mech"]).max()),
                 "hydraulic": float(cols["P_hyd"].max()),
                 "pump": float(cols["P_pump"].max()),
                 "pump_per_actuator": hyd.P_pump.max(axis=0).tolist(),
+                "supply": float(cols["P_supply"].max()),
             },
+            "drive": result.arm.circuit.kind,
             "max_tracking_error_m": float(err.max()),
             "max_bernoulli_ratio": float(result.kb_ratio.max()),
             "feasibility": result.feasibility,
@@ -79,6 +86,11 @@ def summarise(result: Result, config: dict) -> dict:
     )
 
 
+def _g(value: float | None, spec: str = ".4g") -> str:
+    """``value`` in ``spec``, or "n/a" (None: a quantity the drive does not have)."""
+    return "n/a" if value is None else format(value, spec)
+
+
 def format_summary(summary: dict) -> str:
     """The short terminal report of a run."""
     from hydromanip.studies.correlation import format_table
@@ -87,9 +99,10 @@ def format_summary(summary: dict) -> str:
     err, kb = summary["max_tracking_error_m"], summary["max_bernoulli_ratio"]
     lines = [
         f"samples: {summary['samples']}   max tracking error: {err:.2e} m",
-        "energy per lap [J]: mechanical {mechanical:.3g} (|.| {mechanical_absolute:.4g}), "
-        "hydraulic {hydraulic:.4g}, pump {pump:.4g}, valve loss {valve_loss:.4g}".format(**e),
-        f"peak pump power: {p['pump']:.4g} W   max K_b v^2/P_p: {kb:.2e}",
+        f"energy per lap [J]: mechanical {_g(e['mechanical'], '.3g')} "
+        f"(|.| {_g(e['mechanical_absolute'])}), hydraulic {_g(e['hydraulic'])}, "
+        f"pump {_g(e['pump'])}, valve loss {_g(e['valve_loss'])}",
+        f"peak pump power: {_g(p['pump'])} W   max K_b v^2/P_p: {kb:.2e}",
         f"feasible: {'yes' if f['feasible'] else 'NO'} ({f['infeasible_samples']} infeasible)",
     ]
     units = {
@@ -101,6 +114,10 @@ def format_summary(summary: dict) -> str:
     def show(conv, value) -> str:
         return "none" if value is None else f"{conv(value):.3g}"
 
+    if summary["drive"] != "constant_pressure":
+        losses = ", ".join(f"{k} {_g(v)}" for k, v in e["losses"].items())
+        supply = _g(e["supply"])
+        lines.append(f"drive {summary['drive']}: supply {supply} J per lap; losses {losses}")
     for key, (unit, conv) in units.items():
         part = f[key]
         if not part["margin_lower"]:
