@@ -1,4 +1,4 @@
-"""The command line: ``hydromanip run|view|urdf|map|optimize`` (``scripts/run_circle.py`` is
+"""The command line: ``hydromanip run|view|urdf|map|optimize|compare`` (``scripts/run_circle.py`` is
 ``run``)."""
 
 from __future__ import annotations
@@ -7,6 +7,7 @@ import argparse
 import sys
 import warnings
 
+from hydromanip.cli import compare as compare_cmd
 from hydromanip.cli import map as map_cmd
 from hydromanip.cli import optimize as optimize_cmd
 from hydromanip.cli import run as run_cmd
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
             optimize_cmd.optimize,
             "where to put the circle: the placement of least pump energy per lap",
         ),
+        ("compare", compare_cmd, compare_cmd.compare, "the same task under several drives"),
     )
     for name, module, func, text in commands:
         p = sub.add_parser(name, help=text)

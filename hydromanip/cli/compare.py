@@ -1,0 +1,121 @@
+"""``hydromanip compare``: the same task under several drives (docs/physics.md, "Drives"):
+energy per lap and where it goes, the supply power against time, and the correlation of each
+measure with the supply power; ``compare.json`` and ``compare.png`` in --out."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hydromanip.cli.common import (
+    add_arm_options,
+    add_circle_options,
+    add_task_options,
+    load_arm,
+    run_config,
+)
+from hydromanip.errors import ConfigError
+
+DEFAULT_COMPARE_OUT = Path("results/compare")
+DEFAULT_DRIVES = "constant_pressure,load_sensing,displacement_control,electric"
+
+
+def add_options(p: argparse.ArgumentParser) -> None:
+    add_arm_options(p)
+    add_circle_options(p)
+    add_task_options(p)
+    p.add_argument(
+        "--drives",
+        default=DEFAULT_DRIVES,
+        metavar="KIND,KIND,...",
+        help=f"drives to compare, each with the actuators file's [circuit] values (default "
+        f"{DEFAULT_DRIVES})",
+    )
+    p.add_argument(
+        "--drive-toml",
+        action="append",
+        default=[],
+        metavar="KIND=FILE",
+        help="take drive KIND's [circuit] table and electric motors from FILE (repeatable)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_COMPARE_OUT,
+        help=f"output directory (default {DEFAULT_COMPARE_OUT})",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def _drive_specs(args: argparse.Namespace) -> list[tuple[str, object]]:
+    """(kind, overrides) of --drives and --drive-toml: a file's Circuit, or None."""
+    from hydromanip.model.actuators import load_actuators
+    from hydromanip.physics.drives import DRIVE_KINDS
+
+    kinds = [k.strip() for k in args.drives.split(",") if k.strip()]
+    for kind in kinds:
+        if kind not in DRIVE_KINDS:
+            raise ConfigError(
+                f"drive {kind!r} is not one of: {', '.join(DRIVE_KINDS)}", params=("drives",)
+            )
+    if not kinds or len(set(kinds)) != len(kinds):
+        raise ConfigError("give one or more different drives, comma-separated", params=("drives",))
+    files = {}
+    for pair in args.drive_toml:
+        kind, sep, path = pair.partition("=")
+        if not sep or kind not in kinds:
+            raise ConfigError(
+                f"--drive-toml {pair!r}: expected KIND=FILE with KIND one of the --drives",
+                params=("drive_toml",),
+            )
+        files[kind] = load_actuators(path).circuit
+    return [(kind, files.get(kind)) for kind in kinds]
+
+
+def _circle(args: argparse.Namespace, arm, config, task):
+    """The circle of the options, as ``run`` places it (the file's [task], else searched)."""
+    from dataclasses import replace
+
+    from hydromanip.physics.trajectory import Circle
+    from hydromanip.studies.placement import default_radius, place_circle
+
+    center = tuple(args.center) if args.center else config.task_center
+    radius = args.radius if args.radius is not None else config.task_radius
+    circle = Circle(
+        center=center or Circle.center,
+        radius=radius if radius is not None else Circle.radius,
+        normal=tuple(args.normal),
+        period=args.period,
+        laps=args.laps,
+        rate=args.rate,
+    )
+    if center is None:
+        return place_circle(arm, circle, task, radius=radius).circle
+    return circle if radius is not None else replace(circle, radius=default_radius(arm, task))
+
+
+def compare(args: argparse.Namespace) -> int:
+    """Analyse one circle under several drives; write compare.json and compare.png to --out
+    and print the table (energy per lap [J] by drive and loss, Spearman rho of each measure
+    with the supply power)."""
+    from hydromanip.io.output import check_writable, result_set, write_json
+    from hydromanip.physics.trajectory import Task
+    from hydromanip.studies.compare import compare_drives, format_comparison
+    from hydromanip.viz.compare_plots import write_compare_figure
+
+    check_writable(args.out)
+    specs = _drive_specs(args)
+    arm, config = load_arm(args)
+    task = Task(args.task_axes, args.length_scale)
+    circle = _circle(args, arm, config, task)
+    run = run_config(args, arm, config, task, circle, drives=[k for k, _ in specs])
+    comparison = compare_drives(
+        arm, circle, specs, task, args.power_pressure, config=run, progress=not args.quiet
+    )
+    with result_set(args.out) as stage:
+        write_json(stage / "compare.json", comparison.as_dict(run))
+        write_compare_figure(comparison, stage / "compare.png")
+    if not args.quiet:
+        print(format_comparison(comparison))
+        print(f"results written to {args.out}/ (compare.json, compare.png)")
+    return 0

@@ -1,0 +1,167 @@
+"""The same task under several drives (docs/physics.md, "Drives"): the energy per lap, where it
+goes, and how well each measure follows the source power when the power depends on the loads.
+
+One trajectory is tracked; each drive analyses it on the arm with its circuit replaced
+(:func:`hydromanip.physics.drives.with_drive`) by the pipeline's
+:func:`~hydromanip.studies.pipeline.analyse_trajectory` and is summarised by
+:func:`~hydromanip.studies.summary.summarise` (its correlations are against ``P_supply``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from hydromanip.model.actuators import Circuit
+from hydromanip.model.arm import Arm
+from hydromanip.physics.drives import LOSS_KINDS, Electric, drive_of, with_drive
+from hydromanip.physics.trajectory import Circle, Task, track
+from hydromanip.studies.pipeline import Result, analyse_trajectory
+from hydromanip.studies.summary import summarise
+
+#: A drive to compare: its kind and its overrides (``[circuit]`` keys, or a whole Circuit).
+DriveSpec = tuple[str, dict | Circuit | None]
+
+
+@dataclass(frozen=True)
+class DriveRun:
+    """One drive's analysis of the task.
+
+    Attributes:
+        kind: The drive (one of :data:`hydromanip.physics.drives.DRIVE_KINDS`).
+        result: The pipeline's result on the arm with that drive.
+        summary: Its :func:`~hydromanip.studies.summary.summarise` (energies per lap [J],
+            peaks [W], feasibility, the correlation analysis against P_supply).
+    """
+
+    kind: str
+    result: Result
+    summary: dict
+
+    def as_dict(self) -> dict:
+        """The JSON entry of the drive: energies per lap [J], peak supply power [W],
+        feasibility, the Spearman and Pearson correlation of each measure with P_supply, the
+        Table 2 check, and for an electric drive its motors (nominal or from the TOML)."""
+        s = self.summary
+        entry = {
+            "drive": self.kind,
+            "energy_per_lap_J": {
+                k: s["energy_per_lap_J"][k] for k in ("supply", "mechanical", "losses")
+            },
+            "peak_supply_W": s["peak_power_W"]["supply"],
+            "feasible": s["feasibility"]["feasible"],
+            "infeasible_samples": s["feasibility"]["infeasible_samples"],
+            "correlation_with_supply": {
+                row["measure"]: {"spearman": row["spearman"], "pearson": row["pearson"]}
+                for row in s["analysis"]["correlations"]
+            },
+            "table2": s["analysis"]["table2"],
+        }
+        drive = drive_of(self.result.arm)
+        if isinstance(drive, Electric):
+            motors, nominal = drive.motors_of(self.result.arm)
+            entry["motors"] = [
+                {**vars(m), "nominal": flag} for m, flag in zip(motors, nominal, strict=True)
+            ]
+        return entry
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The runs of :func:`compare_drives`, in the order asked for."""
+
+    runs: tuple[DriveRun, ...]
+
+    def as_dict(self, config: dict | None = None) -> dict:
+        """``compare.json``: the configuration and one entry per drive."""
+        return {"config": config or {}, "drives": [run.as_dict() for run in self.runs]}
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    # shown only when the comparison takes more than 2 s
+    return tqdm(total=total, desc="drives", unit=" drive", disable=not enabled, delay=2.0)
+
+
+def compare_drives(
+    arm: Arm,
+    circle: Circle,
+    drives: Sequence[DriveSpec],
+    task: Task | None = None,
+    power_pressure_variant: str = "supply",
+    config: dict | None = None,
+    progress: bool = False,
+) -> Comparison:
+    """Follow ``circle`` once and analyse the motion under each of ``drives``.
+
+    Args:
+        arm: The arm (its own circuit is replaced by each drive in turn).
+        circle: The path.
+        drives: (kind, overrides) pairs: see :func:`hydromanip.physics.drives.with_drive`.
+        task: The task space (default: position).
+        power_pressure_variant: P_p of the power maps for the valve drives ("supply": p_s or
+            p_LS); the electric drive has only "supply".
+        config: Recorded in each summary.
+        progress: A tqdm bar on stderr (shown after 2 s).
+
+    Raises:
+        ConfigError: A bad drive kind or parameter (before any analysis).
+    """
+    arms = [(kind, with_drive(arm, kind, overrides)) for kind, overrides in drives]
+    traj = track(arm, circle, task)
+    runs = []
+    with _progress(len(arms), progress) as bar:
+        for kind, driven in arms:
+            result = analyse_trajectory(driven, circle, traj, power_pressure_variant)
+            runs.append(DriveRun(kind, result, summarise(result, config or {})))
+            bar.update()
+    return Comparison(tuple(runs))
+
+
+def energy_rows(comparison: Comparison) -> list[dict]:
+    """Per drive: supply, net mechanical work and each loss per lap [J] (supply = mechanical +
+    the losses, (P57)), and the peak supply power [W]."""
+    rows = []
+    for run in comparison.runs:
+        e = run.summary["energy_per_lap_J"]
+        rows.append(
+            {"drive": run.kind, "supply": e["supply"], "mechanical": e["mechanical"]}
+            | {k: e["losses"][k] for k in LOSS_KINDS}
+            | {"peak_supply_W": run.summary["peak_power_W"]["supply"]}
+            | {"feasible": run.summary["feasibility"]["feasible"]}
+        )
+    return rows
+
+
+def format_comparison(comparison: Comparison) -> str:
+    """The terminal report: energy per lap by drive [J] and the Spearman rho of each MPE
+    measure with the supply power per drive."""
+    head = ["drive", "supply", "mech.", *LOSS_KINDS, "peak [kW]", "feasible"]
+    widths = [22, 11, 11, *(11 for _ in LOSS_KINDS), 11, 10]
+    fmt = "".join(f"{{:>{w}}}" if i else f"{{:<{w}}}" for i, w in enumerate(widths))
+    lines = ["energy per lap [J] (supply = mech. + losses)", fmt.format(*head)]
+    for row in energy_rows(comparison):
+        values = [row["supply"], row["mechanical"], *(row[k] for k in LOSS_KINDS)]
+        lines.append(
+            fmt.format(
+                row["drive"],
+                *(f"{v:.4g}" for v in values),
+                f"{row['peak_supply_W'] / 1e3:.3g}",
+                "yes" if row["feasible"] else "NO",
+            )
+        )
+    lines.append("")
+    lines.append("Spearman rho of each measure with the supply power P_supply [-]")
+    kinds = [run.kind for run in comparison.runs]
+    lines.append(f"{'measure':<22}" + "".join(f"{k:>22}" for k in kinds))
+    measures = [row["measure"] for row in comparison.runs[0].summary["analysis"]["correlations"]]
+    for m in measures:
+        cells = []
+        for run in comparison.runs:
+            rho = next(
+                r["spearman"] for r in run.summary["analysis"]["correlations"] if r["measure"] == m
+            )
+            cells.append("flat" if rho is None else f"{rho:+.3f}")
+        lines.append(f"{m:<22}" + "".join(f"{c:>22}" for c in cells))
+    return "\n".join(lines)

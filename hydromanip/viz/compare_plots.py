@@ -1,0 +1,77 @@
+"""The figure of ``hydromanip compare`` (``compare.png``): energy per lap per drive as stacked
+bars of the net mechanical work and each loss, and the supply power against time. matplotlib
+Figure objects on the Agg canvas, no pyplot; matplotlib is imported when the figure is drawn."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from hydromanip.io.output import atomic_path
+from hydromanip.physics.drives import LOSS_KINDS
+
+if TYPE_CHECKING:
+    from hydromanip.studies.compare import Comparison
+
+#: Colour of each part of a bar: the net mechanical work, then each loss of LOSS_KINDS.
+_COLOURS = {
+    "mechanical": "#4c72b0",
+    "throttling": "#dd8452",
+    "pump": "#55a868",
+    "gear": "#8172b3",
+    "copper": "#c44e52",
+    "braking": "#937860",
+}
+
+
+def _bars(ax, comparison: Comparison) -> None:
+    from hydromanip.studies.compare import energy_rows
+
+    rows = energy_rows(comparison)
+    names = [r["drive"].replace("_", "\n") for r in rows]
+    x = range(len(rows))
+    bottom = [0.0] * len(rows)
+    top = max(r["supply"] for r in rows)
+    for part in ("mechanical", *LOSS_KINDS):
+        heights = [r[part] for r in rows]
+        if not any(abs(h) > 1e-9 * top for h in heights):  # parts too thin to see: no entry
+            continue
+        label = "net mechanical work" if part == "mechanical" else f"{part} loss"
+        ax.bar(x, heights, bottom=bottom, color=_COLOURS[part], label=label)
+        bottom = [b + h for b, h in zip(bottom, heights, strict=True)]
+    for i, r in enumerate(rows):
+        ax.annotate(f"{r['supply']:.4g} J", (i, r["supply"]), ha="center", va="bottom", fontsize=8)
+    ax.set_ylim(0, 1.12 * top)
+    ax.set_xticks(list(x), names, fontsize=8)
+    ax.set_ylabel("energy per lap [J]")
+    ax.set_title("Energy per lap: supply = net mechanical work + losses")
+    ax.legend(fontsize=8)
+
+
+def _power(ax, comparison: Comparison) -> None:
+    import numpy as np
+
+    for run in comparison.runs:
+        t, P = run.result.traj.t, run.result.hyd.P_supply.sum(axis=1)
+        ax.plot(t, np.where(P > 0, P, np.nan), lw=1.0, label=run.kind)  # log axis: P > 0 only
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("P_supply [W] (log scale)")
+    ax.set_title("Power drawn from the source")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def write_compare_figure(comparison: Comparison, path: str | Path) -> Path:
+    """Draw the comparison figure into the PNG ``path`` (written atomically)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 4.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    bars, power = fig.subplots(1, 2, width_ratios=(1, 1.4))
+    _bars(bars, comparison)
+    _power(power, comparison)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    return Path(path)
