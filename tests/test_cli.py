@@ -31,6 +31,9 @@ COLUMNS = (
     + ["P_mech", "P_hyd", "P_pump"]
     + [f"{e}_{m}" for e in ("mve", "mfe", "mpe", "mpe_nl") for m in _MEASURES]
     + ["det_J", "det_KL", "feasible"]
+    + [f"P_supply{i}" for i in (1, 2, 3)]
+    + ["P_supply", "p_supply"]
+    + [f"P_loss_{k}" for k in ("throttling", "pump", "gear", "copper", "braking")]
 )
 # The CSV is written with 17 significant digits: values read back are the doubles written,
 # so sums over it agree with the run's own sums to accumulation-order round-off (~1e-13).
