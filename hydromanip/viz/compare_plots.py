@@ -51,10 +51,13 @@ def _bars(ax, comparison: Comparison) -> None:
 def _power(ax, comparison: Comparison) -> None:
     import numpy as np
 
+    top = 0.0
     for run in comparison.runs:
         t, P = run.result.traj.t, run.result.hyd.P_supply.sum(axis=1)
         ax.plot(t, np.where(P > 0, P, np.nan), lw=1.0, label=run.kind)  # log axis: P > 0 only
+        top = max(top, float(P.max()))
     ax.set_yscale("log")
+    ax.set_ylim(top * 1e-5, top * 2)  # five decades: the dips to 0 at the turns are cut
     ax.set_xlabel("t [s]")
     ax.set_ylabel("P_supply [W] (log scale)")
     ax.set_title("Power drawn from the source")
