@@ -48,8 +48,10 @@ def payload_table(payloads: list[float]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for m in payloads:
         rows = energy_rows(_comparison(m))
-        ok = "yes" if all(r["feasible"] for r in rows) else "no: " + ", ".join(
-            r["drive"] for r in rows if not r["feasible"]
+        ok = (
+            "yes"
+            if all(r["feasible"] for r in rows)
+            else "no: " + ", ".join(r["drive"] for r in rows if not r["feasible"])
         )
         lines.append(f"| {m:g} | " + " | ".join(f"{r['supply']:.4g}" for r in rows) + f" | {ok} |")
     return "\n".join(lines)

@@ -163,7 +163,7 @@ def test_displacement_control_with_eta_1_and_recuperation_is_the_net_mechanical_
     )
     np.testing.assert_array_equal(result.hyd.P_supply, result.hyd.P_mech)
     E = per_lap(cols["P_supply"], result)
-    assert E == pytest.approx(per_lap(cols["P_mech"], result), abs=1e-15)
+    assert per_lap(cols["P_mech"], result) == E  # the same samples summed in the same order
     assert abs(E) <= _net_work_bound(cols, result)
 
 
@@ -194,7 +194,7 @@ VARIANTS = [
 def test_losses_are_nonnegative_and_add_up_to_supply_minus_mechanical(arm, traj, kind, overrides):
     """Per sample and actuator: every loss >= 0 and sum of the losses = P_supply - P_mech, up to
     a few roundings of the powers; per lap in the summary too."""
-    result, cols = _run(arm, traj, kind, overrides)
+    result, _ = _run(arm, traj, kind, overrides)
     hyd = result.hyd
     scale = np.abs(hyd.P_supply) + np.abs(hyd.P_mech) + sum(np.abs(x) for x in hyd.losses.values())
     total = sum(hyd.losses.values())
@@ -257,12 +257,17 @@ def test_electric_drive_of_an_arm_with_cylinders_uses_nominal_motors_on_every_jo
     assert [m.joint for m in motors] == ["joint1", "joint2", "joint3"]
 
 
-def test_on_the_paper_arm_the_drives_rank_constant_pressure_load_sensing_dc_and_net_work(arm, traj):
+def test_on_the_paper_arm_the_drives_rank_constant_pressure_load_sensing_dc_and_net_work(arm):
+    """On the default circle (2 laps at 500 Hz), each drive with its defaults (displacement
+    control without recuperation)."""
+    circle = Circle()
+    traj = track(arm, circle)
     energy = {}
     for kind in DRIVE_KINDS[:3]:
-        result, cols = _run(arm, traj, kind)
+        result = analyse_trajectory(with_drive(arm, kind), circle, traj)
+        cols = result.columns()
         energy[kind] = per_lap(cols["P_supply"], result)
-        net = abs(per_lap(cols["P_mech"], result))
+    net = abs(per_lap(cols["P_mech"], result))
     cp, ls, dc = (energy[k] for k in DRIVE_KINDS[:3])
     assert cp >= ls >= dc >= net
     assert dc > 0  # without recuperation the braking work is not taken back

@@ -164,4 +164,12 @@ def format_comparison(comparison: Comparison) -> str:
             )
             cells.append("flat" if rho is None else f"{rho:+.3f}")
         lines.append(f"{m:<22}" + "".join(f"{c:>22}" for c in cells))
+    for run in comparison.runs:
+        motors = run.as_dict().get("motors", [])
+        nominal = [m["joint"] for m in motors if m["nominal"]]
+        if nominal:
+            lines.append(
+                f"{run.kind}: nominal motors (from the URDF limits, docs/physics.md §14.4) on "
+                + ", ".join(nominal)
+            )
     return "\n".join(lines)
