@@ -86,7 +86,10 @@ def test_circuit_drive_keys_are_parsed_and_electric_entries_become_motors():
         ("pump_efficiency = 0.0", "pump_efficiency must be > 0, got 0.0"),
         ("pump_efficiency = 1.2", "pump_efficiency must be in (0, 1], got 1.2"),
         ("recuperation = 1", "recuperation must be true or false, got 1"),
-        ("standby_pressure = 8e6", "standby_pressure (8000000.0 Pa) must be above tank_pressure"),
+        (
+            'kind = "load_sensing"\nstandby_pressure = 8e6',
+            "standby_pressure (8000000.0 Pa) must be above tank_pressure",
+        ),
     ],
 )
 def test_bad_circuit_drive_values_are_one_line_errors(text, message):
@@ -113,6 +116,15 @@ def test_bad_motor_values_are_one_line_errors(old, new, message):
         parse_actuators(MOTOR.replace(old, new), "arm.toml")
     assert message in str(exc.value) and "\n" not in str(exc.value)
     assert str(exc.value).startswith("arm.toml [[actuators]] #1: ")
+
+
+def test_standby_pressure_is_checked_only_for_load_sensing(arm):
+    """A low supply pressure with the default standby is a valid constant-pressure circuit; put
+    on load sensing it is an error."""
+    circuit = parse_actuators("[circuit]\nsupply_pressure = 1e6\n").circuit
+    assert circuit.standby_pressure > circuit.supply_pressure
+    with pytest.raises(ConfigError, match=r"standby_pressure .* must be above tank_pressure"):
+        with_drive(arm, "load_sensing", circuit)
 
 
 def test_a_joint_may_have_one_hydraulic_actuator_and_one_motor_but_not_two_motors():

@@ -301,7 +301,8 @@ def circuit_with(base: Circuit, table: dict, where: str) -> Circuit:
         raise ConfigError(f"{where}: tank_pressure must be >= 0 Pa, got {circuit.tank_pressure}")
     if circuit.margin < 0:
         raise ConfigError(f"{where}: margin must be >= 0 Pa, got {circuit.margin}")
-    if not circuit.tank_pressure < circuit.standby_pressure <= circuit.supply_pressure:
+    standby_ok = circuit.tank_pressure < circuit.standby_pressure <= circuit.supply_pressure
+    if circuit.kind == "load_sensing" and not standby_ok:  # the other drives do not use it
         raise ConfigError(
             f"{where}: standby_pressure ({circuit.standby_pressure} Pa) must be above "
             f"tank_pressure and at most supply_pressure ({circuit.supply_pressure} Pa)"
