@@ -104,11 +104,26 @@ def add_arm_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ee", metavar="FRAME", help="end-effector frame (default: the chain's tip)")
 
 
+class _Given(argparse.Action):
+    """Store the value and note the option as given on the command line (``args.given``), so
+    that options with defaults can still be told apart from their defaults."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.given = getattr(namespace, "given", frozenset()) | {option_string}
+
+
+def given(args: argparse.Namespace) -> frozenset:
+    """The options of ``args`` given on the command line (those stored by ``_Given``)."""
+    return getattr(args, "given", frozenset())
+
+
 def add_circle_options(p: argparse.ArgumentParser, center: bool = True) -> None:
     """The circle: centre (unless it is searched), radius, plane, period, laps and rate."""
     if center:
         p.add_argument(
             "--center",
+            action=_Given,
             nargs=3,
             type=float,
             metavar=("X", "Y", "Z"),
@@ -117,25 +132,31 @@ def add_circle_options(p: argparse.ArgumentParser, center: bool = True) -> None:
         )
     p.add_argument(
         "--radius",
+        action=_Given,
         type=float,
         help="circle radius [m] (default: the actuators file's [task] radius, 0.08 for the "
         "paper's arm; without one, 8%% of the arm's reach)",
     )
     p.add_argument(
         "--normal",
+        action=_Given,
         nargs=3,
         type=float,
         metavar=("NX", "NY", "NZ"),
         default=(0.0, 0.0, 1.0),
         help="normal of the circle's plane (default 0 0 1: a horizontal circle)",
     )
-    p.add_argument("--period", type=float, default=4.0, help="time per lap [s] (default 4)")
-    p.add_argument("--laps", type=int, default=2, help="number of laps (default 2)")
+    p.add_argument(
+        "--period", action=_Given, type=float, default=4.0, help="time per lap [s] (default 4)"
+    )
+    p.add_argument("--laps", action=_Given, type=int, default=2, help="number of laps (default 2)")
     p.add_argument(
         "--rate",
+        action=_Given,
         type=float,
         default=500.0,
-        help="sampling rate [Hz] (default 500, the paper's 2 ms)",
+        help="sampling rate [Hz] (default 500, the paper's 2 ms; a joint log: its median "
+        "rate, resampled to --rate if given)",
     )
 
 
@@ -203,3 +224,58 @@ def add_viewer_options(p: argparse.ArgumentParser) -> None:
         help="keep the live server up until Ctrl-C or SIGTERM even when not attached to a "
         "terminal (by default it only stays up in a terminal)",
     )
+
+
+#: The circle options that --path and --joint-trajectory exclude.
+CIRCLE_OPTIONS = ("--center", "--radius", "--normal", "--period", "--laps")
+
+
+def add_path_options(p: argparse.ArgumentParser) -> None:
+    """A task other than the circle: --path (waypoints), --joint-trajectory (a joint log) and
+    --joint-units (README "Your own paths and logs"); with :func:`add_circle_options`."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument(
+        "--path",
+        metavar="CSV",
+        help="follow Cartesian waypoints t,x,y,z [s, m] (a cubic spline in time; closed if "
+        "the last point is the first: then per lap) instead of the circle",
+    )
+    group.add_argument(
+        "--joint-trajectory",
+        metavar="CSV",
+        help="analyse a joint log: t and one column per joint (optional d_<joint>, "
+        "dd_<joint>, pA_<joint>, pB_<joint> [Pa] columns), no inverse kinematics",
+    )
+    p.add_argument(
+        "--joint-units",
+        choices=("rad", "deg"),
+        default="rad",
+        help="unit of a joint log's revolute q, d_ and dd_ columns (default rad)",
+    )
+
+
+def path_from_args(args: argparse.Namespace, arm):
+    """The task of the options: None (the circle: the caller builds it from the circle
+    options), a :class:`hydromanip.physics.paths.WaypointPath` (--path) or a
+    :class:`hydromanip.physics.joint_motion.JointLog` (--joint-trajectory; analyse it with
+    :func:`hydromanip.studies.pipeline.analyse_joint_log` at :func:`log_rate`).
+
+    Raises:
+        HydromanipError: A circle option beside --path or --joint-trajectory, or a bad file.
+    """
+    which = "--path" if args.path else "--joint-trajectory" if args.joint_trajectory else None
+    if which is None:
+        return None
+    clash = [o for o in CIRCLE_OPTIONS if o in given(args)]
+    if clash:
+        raise HydromanipError(f"{which} replaces the circle: drop {', '.join(clash)}")
+    from hydromanip.io.joint_log import read_joint_log, read_waypoints
+
+    if args.path:
+        return read_waypoints(args.path, rate=args.rate)
+    return read_joint_log(args.joint_trajectory, arm, units=args.joint_units)
+
+
+def log_rate(args: argparse.Namespace) -> float | None:
+    """The rate [Hz] a joint log is analysed at: --rate if given, else None (its own)."""
+    return args.rate if "--rate" in given(args) else None

@@ -1,4 +1,5 @@
-"""``hydromanip run`` (and ``scripts/run_circle.py``): analyse a circular end-effector path."""
+"""``hydromanip run`` (and ``scripts/run_circle.py``): analyse a circular end-effector path,
+waypoints (--path) or a joint log (--joint-trajectory)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,12 @@ from hydromanip.cli.common import (
     DEFAULT_OUT,
     add_arm_options,
     add_circle_options,
+    add_path_options,
     add_task_options,
     add_viewer_options,
     load_arm,
+    log_rate,
+    path_from_args,
     run_config,
 )
 from hydromanip.cli.view import scene, show
@@ -20,6 +24,7 @@ from hydromanip.cli.view import scene, show
 def add_options(p: argparse.ArgumentParser) -> None:
     add_arm_options(p)
     add_circle_options(p)
+    add_path_options(p)
     add_task_options(p)
     p.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})"
@@ -52,6 +57,9 @@ def analyse(args: argparse.Namespace):
     from hydromanip.studies.summary import summarise
 
     task = Task(args.task_axes, args.length_scale)
+    own = path_from_args(args, arm)
+    if own is not None:
+        return _analyse_own(args, arm, config, task, own)
     center = tuple(args.center) if args.center else config.task_center
     radius = args.radius if args.radius is not None else config.task_radius
     circle = Circle(
@@ -77,6 +85,23 @@ def analyse(args: argparse.Namespace):
     return result, summarise(result, run_config(args, arm, config, task, circle, placement=placed))
 
 
+def _analyse_own(args, arm, config, task, own):
+    """(result, summary) of a waypoint path or a joint log (README "Your own paths and logs")."""
+    from hydromanip.physics.joint_motion import JointLog
+    from hydromanip.studies.checks import check_result
+    from hydromanip.studies.pipeline import analyse_circle, analyse_joint_log
+    from hydromanip.studies.summary import summarise
+
+    if isinstance(own, JointLog):
+        result = analyse_joint_log(arm, own, log_rate(args), args.power_pressure, task)
+        source = {"joint_trajectory": own.source, "joint_units": args.joint_units}
+    else:
+        result = analyse_circle(arm, own, args.power_pressure, task)
+        source = {"path": own.source, "closed": own.periodic, "rate_Hz": own.rate}
+    check_result(result, strict=args.strict)
+    return result, summarise(result, run_config(args, arm, config, task, **source))
+
+
 def run(args: argparse.Namespace) -> int:
     """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
@@ -97,6 +122,11 @@ def run(args: argparse.Namespace) -> int:
             def write_the_rest() -> None:  # while the figure processes draw
                 write_timeseries(stage / "timeseries.csv", columns)
                 write_json(stage / "summary.json", summary)
+                if result.measured:
+                    from hydromanip.viz.log_plots import write_measured_pressures
+
+                    joints = [a.joint for a in result.arm.actuators]
+                    write_measured_pressures(stage / "figures", columns, result.measured, joints)
                 built.append(scene(args, stage, result))
 
             plots.write_figures(

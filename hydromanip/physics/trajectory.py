@@ -1,4 +1,5 @@
-"""The task path (a circle) and the joint motion that follows it by resolved-rate IK with RK4."""
+"""The joint motion that follows a task path (:mod:`hydromanip.physics.paths`: the circle, a
+waypoint spline) by resolved-rate IK with RK4."""
 
 from __future__ import annotations
 
@@ -16,95 +17,9 @@ from hydromanip.model.arm import Arm
 from hydromanip.physics.batch import as_array, point_bias_acceleration
 from hydromanip.physics.ik import solve_position
 from hydromanip.physics.kinematics import _LWA, chain_of
+from hydromanip.physics.paths import Circle, Path, _positive
 
-
-def _finite_vector(value, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (3,):
-        raise ConfigError(f"{name}: expected shape (3,), got {arr.shape}", params=(name,))
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(
-            f"{name}: {arr.tolist()} is not finite; give finite numbers", params=(name,)
-        )
-    return arr
-
-
-def _positive(value: float, name: str, unit: str) -> None:
-    if not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{name} must be a finite number > 0 {unit}, got {value}", params=(name,))
-
-
-@dataclass(frozen=True)
-class Circle:
-    """A circular end-effector path, travelled counter-clockwise about ``normal``.
-
-    Attributes:
-        center: Centre [m].
-        radius: Radius [m].
-        normal: Normal of the circle's plane (any length); default vertical, a horizontal circle.
-        period: Time per lap [s].
-        laps: Number of laps (whole laps, so energies per lap are exact).
-        rate: Sampling rate [Hz] (the paper: 500 Hz, 2 ms).
-    """
-
-    center: tuple[float, float, float] = (0.80, 0.0, 0.0)
-    radius: float = 0.08
-    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    period: float = 4.0
-    laps: int = 2
-    rate: float = 500.0
-
-    def __post_init__(self):
-        _finite_vector(self.center, "center")
-        n = _finite_vector(self.normal, "normal")
-        if np.linalg.norm(n) == 0:
-            raise ConfigError(
-                "normal must not be the zero vector; e.g. 0 0 1 for a horizontal circle",
-                params=("normal",),
-            )
-        _positive(self.radius, "radius", "[m]")
-        _positive(self.period, "period", "[s]")
-        _positive(self.rate, "rate", "[Hz]")
-        laps = self.laps
-        if isinstance(laps, bool) or not math.isfinite(laps) or int(laps) != laps or laps < 1:
-            raise ConfigError(
-                f"laps must be a whole number >= 1, got {self.laps}", params=("laps",)
-            )
-        if self.samples_per_lap < 4:
-            raise ConfigError(
-                f"rate {self.rate} Hz gives < 4 samples per {self.period} s lap; raise the rate",
-                params=("rate",),
-            )
-
-    @property
-    def samples_per_lap(self) -> int:
-        """Samples in one lap (period x rate, rounded)."""
-        return round(self.period * self.rate)
-
-    def basis(self) -> tuple[np.ndarray, np.ndarray]:
-        """Orthonormal in-plane axes (e1, e2) with e1 x e2 along the normal; e1 is the world x
-        axis projected on the plane (y if the normal is along x)."""
-        n = np.asarray(self.normal, float) / np.linalg.norm(self.normal)
-        a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        e1 = a - (a @ n) * n
-        e1 /= np.linalg.norm(e1)
-        return e1, np.cross(n, e1)
-
-    def times(self) -> np.ndarray:
-        """Sample times [s]: laps x samples_per_lap, the end point excluded (it is the start)."""
-        return np.arange(self.laps * self.samples_per_lap) / self.rate
-
-    def reference(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position [m], velocity [m/s] and acceleration [m/s^2] of the path at times ``t``."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        w = 2 * math.pi / self.period
-        e1, e2 = self.basis()
-        c, s = np.cos(w * t)[:, None], np.sin(w * t)[:, None]
-        r = self.radius
-        x = np.asarray(self.center) + r * (c * e1 + s * e2)
-        dx = r * w * (-s * e1 + c * e2)
-        ddx = -(w**2) * r * (c * e1 + s * e2)
-        return x, dx, ddx
+__all__ = ["Circle", "JointTrajectory", "Path", "Task", "check_reachable", "track"]
 
 
 @dataclass(frozen=True)
@@ -350,11 +265,12 @@ def _farthest_miss(arm: Arm, x: np.ndarray, rows, limited: bool, stop=None):
     return worst[0], worst[1], q_start
 
 
-def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) -> np.ndarray:
-    """Check that ``points`` evenly spaced points of the circle are reachable; return the
+def check_reachable(arm: Arm, path: Path, rows=(0, 1, 2), points: int = 24) -> np.ndarray:
+    """Check that the path's probe points (the circle: ``points`` evenly spaced ones; a
+    waypoint path: its waypoints and the midpoints between them) are reachable; return the
     configuration at the start point.
 
-    A circle that the arm can reach only beyond its joint limits is followed all the same:
+    A path that the arm can reach only beyond its joint limits is followed all the same:
     the run then flags the samples outside the limits as infeasible (and warns about them).
 
     Raises:
@@ -363,17 +279,18 @@ def check_reachable(arm: Arm, circle: Circle, rows=(0, 1, 2), points: int = 24) 
     """
     if arm.model.nq != arm.model.nv:
         raise ConfigError("joints with nq != nv (continuous joints) need an explicit q0")
-    x = circle.reference(np.arange(points) * circle.period / points)[0]
+    times = path.probe_times(points)
+    x = path.reference(times)[0]
 
     def beyond_reach(k: int) -> None:
         dist, _ = _closest(arm, x[k], rows, limited=False)
         if dist > 1e-9:
             raise TrajectoryError(
-                f"the circle leaves the workspace: its point at t = "
-                f"{k * circle.period / points:.3f} s ({np.round(x[k], 4).tolist()} m) is "
+                f"the {path.name} leaves the workspace: its point at t = "
+                f"{times[k]:.3f} s ({np.round(x[k], 4).tolist()} m) is "
                 f"{dist:.4f} m outside the workspace (the arm's reach, joint limits aside); "
-                "move the centre or reduce the radius",
-                params=("center", "radius"),
+                f"{path.fix}",
+                params=path.params,
             )
 
     dist, _, q_start = _farthest_miss(arm, x, rows, limited=True, stop=beyond_reach)
@@ -413,7 +330,7 @@ def _index(idx: list[int] | tuple[int, ...]):
     return idx
 
 
-def _check_task(arm: Arm, circle: Circle, task: Task) -> None:
+def _check_task(arm: Arm, path: Path, task: Task) -> None:
     rows, nv = task.rows, arm.model.nv
     if len(rows) > nv:
         raise TrajectoryError(
@@ -424,16 +341,27 @@ def _check_task(arm: Arm, circle: Circle, task: Task) -> None:
     pos = {r for r in rows if r < 3}
     if not pos:
         raise ConfigError(
-            "the task needs at least one position axis (x, y or z) for the circle",
+            f"the task needs at least one position axis (x, y or z) for the {path.name}",
             params=("task_axes",),
         )
-    e1, e2 = circle.basis()
-    for r in {0, 1, 2} - pos:
-        if abs(e1[r]) > 1e-12 or abs(e2[r]) > 1e-12:
+    if isinstance(path, Circle):
+        e1, e2 = path.basis()
+        moves = [abs(e1[r]) > 1e-12 or abs(e2[r]) > 1e-12 for r in range(3)]
+    else:
+        x = path.reference(path.times())[0]
+        moves = list(np.ptp(x, axis=0) > 1e-12 * max(1.0, float(np.abs(x).max())))
+    for r in sorted({0, 1, 2} - pos):
+        if moves[r] and isinstance(path, Circle):
             raise ConfigError(
                 f"the circle moves along {'xyz'[r]}, which is not a task axis ({task.axes}); "
                 "tilt it with the normal or add the axis to the task axes",
                 params=("normal", "task_axes"),
+            )
+        if moves[r]:
+            raise ConfigError(
+                f"the path moves along {'xyz'[r]}, which is not a task axis ({task.axes}); "
+                "keep that coordinate constant or add the axis to the task axes",
+                params=("path", "task_axes"),
             )
 
 
@@ -449,7 +377,7 @@ def _vector_space(arm: Arm) -> bool:
     return arm.model.nq == arm.model.nv and chain_of(arm) is not None
 
 
-def samples_per_step(arm: Arm, circle: Circle) -> int:
+def samples_per_step(arm: Arm, circle: Path) -> int:
     """Samples per internal RK4 step of :func:`track`: the most whose step is no longer than
     min(2 ms, period / 2000), at least 1 (always 1 where q is not a plain vector)."""
     if not _vector_space(arm):
@@ -531,14 +459,14 @@ def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, 
 
 def track(
     arm: Arm,
-    circle: Circle,
+    path: Path,
     task: Task | None = None,
     gain: float = 20.0,
     q0: np.ndarray | None = None,
     *,
     per_step: int | None = None,
 ) -> JointTrajectory:
-    """Follow ``circle`` by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
+    """Follow ``path`` (a :class:`hydromanip.physics.paths.Path`) by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
 
     e is the position error x_ref - x on the position rows and, on angular rows, the
     orientation error log3(R_0 R^T) against the start orientation R_0 (held constant).
@@ -566,7 +494,7 @@ def track(
 
     Args:
         arm: The arm.
-        circle: The path.
+        path: The path (a circle, a waypoint spline).
         task: The task space (default: position x, y, z).
         gain: Feedback gain k [1/s] that pulls integration drift back onto the path.
         q0: Start configuration; default :func:`initial_configuration` of the first point.
@@ -574,11 +502,12 @@ def track(
             sample, as before dense output); always 1 where q is not a plain vector.
 
     Raises:
-        TrajectoryError: The path leaves the reachable workspace (says how far), or the task
-            has more axes than the arm has joints.
+        TrajectoryError: The path leaves the reachable workspace (says how far), the task
+            has more axes than the arm has joints, or (``path.stop_at_singular``) the rate
+            solve was damped near a singularity.
     """
     task = task or Task()
-    _check_task(arm, circle, task)
+    _check_task(arm, path, task)
     model = arm.model
     rows, w = _index(task.rows), task.weights
     lin = [i for i, r in enumerate(task.rows) if r < 3]
@@ -588,20 +517,20 @@ def track(
     pos_rows = _index([r for r in task.rows if r < 3])
     ang_rows = _index([r - 3 for r in task.rows if r >= 3])
     lin, ang = _index(lin), _index(ang)
-    t = circle.times()
-    N, n_lap = len(t), circle.samples_per_lap
+    t = path.times()
+    N, n_lap = len(t), path.samples_per_lap
     if per_step is None or not _vector_space(arm):
-        per_step = samples_per_step(arm, circle)
+        per_step = samples_per_step(arm, path)
     nodes = _step_nodes(n_lap, max(1, int(per_step)))
     M = len(nodes) - 1
     if q0 is None:
-        q0 = check_reachable(arm, circle, task.rows)
+        q0 = check_reachable(arm, path, task.rows)
     q = np.asarray(q0, float)
     redundant = m < model.nv
     ee, solve = _EndEffector(arm), _RateSolver(arm, redundant)
     R0 = ee(q)[1].copy()
     # The reference at every sample and the one after the last, once.
-    full = circle.reference(np.arange(N + 1) / circle.rate)
+    full = path.reference(np.arange(N + 1) / path.rate)
     has_ang = len(ang_rows_list) > 0
 
     def feed(ref):
@@ -610,9 +539,9 @@ def track(
         return ref[1][:, pos_rows] + gain * ref[0][:, pos_rows]
 
     # ... and at the step ends and midpoints of a lap (the laps repeat it).
-    cn = list(feed(circle.reference(nodes / circle.rate)))
-    cm = list(feed(circle.reference((nodes[:-1] + nodes[1:]) / (2 * circle.rate))))
-    H = (np.diff(nodes) / circle.rate).tolist()
+    cn = list(feed(path.reference(nodes / path.rate)))
+    cm = list(feed(path.reference((nodes[:-1] + nodes[1:]) / (2 * path.rate))))
+    H = (np.diff(nodes) / path.rate).tolist()
     # q + v where q is a plain vector (as fast as pin.integrate, and exact), else integrate
     advance = np.add if _vector_space(arm) else functools.partial(pin.integrate, model)
 
@@ -650,13 +579,13 @@ def track(
                 q = step(j, q)[0]
             if np.max(np.abs(q - start)) < _PERIODIC_TOL:
                 break
-    Qn, dQn = np.empty((circle.laps * M + 1, model.nq)), np.empty((circle.laps * M + 1, model.nv))
-    for lap in range(circle.laps):
+    Qn, dQn = np.empty((path.laps * M + 1, model.nq)), np.empty((path.laps * M + 1, model.nv))
+    for lap in range(path.laps):
         for j in range(M):
             Qn[lap * M + j] = q
             q, dQn[lap * M + j] = step(j, q)
     Qn[-1], dQn[-1] = q, f(cn[M], q)
-    Q = Qn[:-1] if n_lap == M else _hermite(nodes, circle.laps, Qn, dQn, circle.rate)
+    Q = Qn[:-1] if n_lap == M else _hermite(nodes, path.laps, Qn, dQn, path.rate)
     dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
     err, damped = np.empty(N), np.zeros(N, dtype=bool)
     x_ref, dx_ref, ddx_ref = full[0][:N], full[1][:N], full[2][:N]
@@ -686,10 +615,18 @@ def track(
     worst = int(np.argmax(err))
     if err[worst] > 1e-3:
         raise TrajectoryError(
-            f"the arm cannot follow the circle: tracking error {err[worst]:.3g} m at "
+            f"the arm cannot follow the {path.name}: tracking error {err[worst]:.3g} m at "
             f"t = {t[worst]:.3f} s (the path crosses a singularity or a joint limit); "
-            "move the centre or reduce the radius",
-            params=("center", "radius"),
+            f"{path.fix}",
+            params=path.params,
+        )
+    if path.stop_at_singular and damped.any():
+        k = int(np.argmax(damped))
+        raise TrajectoryError(
+            f"the {path.name} passes through a singular pose of the arm at t = {t[k]:.3f} s "
+            f"({np.round(x_ref[k], 4).tolist()} m): the joint rates there are unbounded; "
+            f"{path.fix} away from it",
+            params=path.params,
         )
     return JointTrajectory(
         t=t, q=Q, dq=dQ, ddq=ddQ, x_ref=x_ref, dx_ref=dx_ref, task=task, damped=damped

@@ -3,7 +3,7 @@ measures, gathered in one frozen :class:`Result`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -19,6 +19,8 @@ from hydromanip.physics.measures import (
     rank_rtol,
     singular_values_and_det,
 )
+from hydromanip.physics.joint_motion import JointLog, LogTiming, log_motion
+from hydromanip.physics.paths import Path
 from hydromanip.physics.trajectory import Circle, JointTrajectory, Task, track
 
 
@@ -28,7 +30,8 @@ class Result:
 
     Attributes:
         arm: The arm.
-        circle: The path.
+        path: The task path (a :class:`hydromanip.physics.paths.Path`: the circle, a
+            waypoint spline) or, for a joint log, its :class:`LogTiming` (rate, duration).
         traj: Joint motion.
         kin: Kinematics at each sample (x, J, L, D, pin positions).
         tau: Joint torques [N m], (N, n).
@@ -45,10 +48,12 @@ class Result:
         feasible: Per-sample feasibility, (N,).
         feasibility: Margins report (see :func:`hydromanip.physics.feasibility.feasibility`).
         power_pressure: "supply" or "chamber" (the P_p variant).
+        measured: Measured chamber pressures [Pa] of a joint log, by column name (pA_<joint>,
+            pB_<joint>), on the analysis' samples; empty if none.
     """
 
     arm: Arm
-    circle: Circle
+    path: Path | LogTiming
     traj: JointTrajectory
     kin: KinematicsBatch
     tau: np.ndarray
@@ -63,6 +68,12 @@ class Result:
     feasible: np.ndarray
     feasibility: dict
     power_pressure: str
+    measured: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def circle(self) -> Path | LogTiming:
+        """The path (its name before paths other than the circle)."""
+        return self.path
 
     @property
     def kb_ratio(self) -> np.ndarray:
@@ -118,9 +129,10 @@ def _measures(M: np.ndarray, kinds: tuple[str, ...]) -> tuple:
 
 def analyse_trajectory(
     arm: Arm,
-    circle: Circle,
+    path: Path | LogTiming,
     traj: JointTrajectory,
     power_pressure_variant: str = "supply",
+    measured: dict[str, np.ndarray] | None = None,
 ) -> Result:
     """Kinematics, dynamics, hydraulics and measures of a given joint trajectory.
 
@@ -147,7 +159,7 @@ def analyse_trajectory(
     measures = {"mve": mve, "mfe": mfe, "mpe": mpe, "mpe_nl": mpe_nl}
     return Result(
         arm=arm,
-        circle=circle,
+        path=path,
         traj=traj,
         kin=kin,
         tau=tau,
@@ -162,17 +174,32 @@ def analyse_trajectory(
         feasible=feasible,
         feasibility=report,
         power_pressure=power_pressure_variant,
+        measured=measured or {},
     )
 
 
 def analyse_circle(
     arm: Arm,
-    circle: Circle | None = None,
+    circle: Path | None = None,
     power_pressure_variant: str = "supply",
     task: Task | None = None,
 ) -> Result:
-    """Follow ``circle`` (default: the paper's, docs/physics.md §4.1) in the ``task`` space and
-    analyse the motion (see :func:`analyse_trajectory`)."""
+    """Follow ``circle`` (any :class:`hydromanip.physics.paths.Path`; default: the paper's
+    circle, docs/physics.md §4.1) in the ``task`` space and analyse the motion (see
+    :func:`analyse_trajectory`)."""
     circle = circle or Circle()
     traj = track(arm, circle, task)
     return analyse_trajectory(arm, circle, traj, power_pressure_variant)
+
+
+def analyse_joint_log(
+    arm: Arm,
+    log: JointLog,
+    rate: float | None = None,
+    power_pressure_variant: str = "supply",
+    task: Task | None = None,
+) -> Result:
+    """Analyse the motion of a joint log (:func:`hydromanip.physics.joint_motion.log_motion`:
+    no IK), its measured pressures kept beside the model's (``Result.measured``)."""
+    traj, timing, measured = log_motion(arm, log, rate, task)
+    return analyse_trajectory(arm, timing, traj, power_pressure_variant, measured)

@@ -11,9 +11,67 @@ from hydromanip.studies.pipeline import Result
 
 
 def per_lap(power: np.ndarray, result: Result) -> float:
-    """Energy per lap [J] of ``power`` [W] sampled along ``result``'s circle: the sum of power
-    x dt over its whole laps divided by their number (exact for periodic signals)."""
-    return float(power.sum() / result.circle.rate / result.circle.laps)
+    """Energy per lap [J] of ``power`` [W] sampled along ``result``'s periodic path: the sum of
+    power x dt over its whole laps divided by their number (exact for periodic signals)."""
+    return float(power.sum() / result.path.rate / result.path.laps)
+
+
+def total(power: np.ndarray, result: Result) -> float:
+    """Energy [J] of ``power`` [W] over the whole run: over whole laps of a periodic path the
+    sum of power x dt (as :func:`per_lap`), else the trapezoidal rule from the first sample to
+    the last (error O(dt^2))."""
+    if result.path.periodic:
+        return float(power.sum() / result.path.rate)
+    return float(np.trapezoid(power, dx=1.0 / result.path.rate)) if len(power) > 1 else 0.0
+
+
+def _energies(result: Result, cols: dict, of) -> dict:
+    """The energies of a run by ``of(power, result)``: mechanical (and its absolute value),
+    hydraulic, pump, valve loss, pump per actuator [J]."""
+    hyd = result.hyd
+    return {
+        "mechanical": of(cols["P_mech"], result),
+        "mechanical_absolute": of(np.abs(hyd.P_mech).sum(axis=1), result),
+        "hydraulic": of(cols["P_hyd"], result),
+        "pump": of(cols["P_pump"], result),
+        "valve_loss": of(hyd.valve_loss.sum(axis=1), result),
+        "pump_per_actuator": [of(p, result) for p in hyd.P_pump.T],
+    }
+
+
+def _path_extras(result: Result, cols: dict) -> dict:
+    """What a run that is not a periodic path adds: its length, energies per metre of it;
+    a joint log's sampling and measured pressures (:mod:`hydromanip.studies.measured`)."""
+    from hydromanip.physics.joint_motion import LogTiming
+    from hydromanip.studies.measured import pressure_comparison
+
+    out: dict = {}
+    if not result.path.periodic:
+        length = float(np.linalg.norm(np.diff(result.kin.x, axis=0), axis=1).sum())
+        out["path_length_m"] = length
+        if length > 0:
+            e = _energies(result, cols, total)
+            out["energy_per_metre_J_per_m"] = {
+                k: ([x / length for x in v] if isinstance(v, list) else v / length)
+                for k, v in e.items()
+            }
+    if isinstance(result.path, LogTiming):
+        p = result.path
+        out["joint_log"] = {
+            "source": p.source,
+            "log_rate_Hz": p.log_rate,
+            "rate_Hz": p.rate,
+            "resampled": p.resampled,
+            "differentiation": (
+                "from the log's d_ and dd_ columns"
+                if p.window == 0
+                else f"Savitzky-Golay, degree 3, window {p.window} samples "
+                f"({p.window / p.rate:.4g} s), polynomial fits at the ends"
+            ),
+        }
+        if result.measured:
+            out["measured_pressures"] = pressure_comparison(result)
+    return out
 
 
 def stroke_joint_ranges_deg(result: Result) -> list[dict]:
@@ -49,20 +107,16 @@ def summarise(result: Result, config: dict) -> dict:
         "det_J": cols["det_J"],
         "det_KL": cols["det_KL"],
     }
-    analysis = analyse(measures, cols["P_pump"], result.circle.rate)
+    analysis = analyse(measures, cols["P_pump"], result.path.rate)
     singular = {p: int(result.measures[p].singular.sum()) for p in ELLIPSOIDS}
+    periodic = result.path.periodic
     return json_safe(
         {
             "config": config,
             "samples": len(result.traj.t),
-            "energy_per_lap_J": {
-                "mechanical": per_lap(cols["P_mech"], result),
-                "mechanical_absolute": per_lap(np.abs(hyd.P_mech).sum(axis=1), result),
-                "hydraulic": per_lap(cols["P_hyd"], result),
-                "pump": per_lap(cols["P_pump"], result),
-                "valve_loss": per_lap(hyd.valve_loss.sum(axis=1), result),
-                "pump_per_actuator": [per_lap(p, result) for p in hyd.P_pump.T],
-            },
+            **({"energy_per_lap_J": _energies(result, cols, per_lap)} if periodic else {}),
+            "energy_total_J": _energies(result, cols, total),
+            **_path_extras(result, cols),
             "peak_power_W": {
                 "mechanical": float(np.abs(cols["P_mech"]).max()),
                 "hydraulic": float(cols["P_hyd"].max()),
@@ -83,11 +137,14 @@ def format_summary(summary: dict) -> str:
     """The short terminal report of a run."""
     from hydromanip.studies.correlation import format_table
 
-    e, p, f = summary["energy_per_lap_J"], summary["peak_power_W"], summary["feasibility"]
+    per = "energy_per_lap_J" in summary
+    e = summary["energy_per_lap_J" if per else "energy_total_J"]
+    p, f = summary["peak_power_W"], summary["feasibility"]
     err, kb = summary["max_tracking_error_m"], summary["max_bernoulli_ratio"]
     lines = [
         f"samples: {summary['samples']}   max tracking error: {err:.2e} m",
-        "energy per lap [J]: mechanical {mechanical:.3g} (|.| {mechanical_absolute:.4g}), "
+        f"energy {'per lap' if per else 'total'} [J]: "
+        "mechanical {mechanical:.3g} (|.| {mechanical_absolute:.4g}), "
         "hydraulic {hydraulic:.4g}, pump {pump:.4g}, valve loss {valve_loss:.4g}".format(**e),
         f"peak pump power: {p['pump']:.4g} W   max K_b v^2/P_p: {kb:.2e}",
         f"feasible: {'yes' if f['feasible'] else 'NO'} ({f['infeasible_samples']} infeasible)",
@@ -126,5 +183,15 @@ def format_summary(summary: dict) -> str:
                 f"[{row['limit_lower']:.1f}, {row['limit_upper']:.1f}]; path inside: "
                 f"{'yes' if row['path_inside'] else 'NO'}"
             )
+    for row in summary.get("measured_pressures", []):
+        diffs = ", ".join(
+            f"{side} RMS {row[f'{side}_rms_diff_Pa'] / 1e6:.3g} max "
+            f"{row[f'{side}_max_abs_diff_Pa'] / 1e6:.3g}"
+            for side in ("pA", "pB")
+            if f"{side}_rms_diff_Pa" in row
+        )
+        lines.append(
+            f"  measured vs model, actuator {row['actuator']} ({row['joint']}) [MPa]: {diffs}"
+        )
     lines.append(format_table(summary["analysis"]))
     return "\n".join(lines)
