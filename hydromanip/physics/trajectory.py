@@ -466,7 +466,8 @@ def track(
     *,
     per_step: int | None = None,
 ) -> JointTrajectory:
-    """Follow ``path`` (a :class:`hydromanip.physics.paths.Path`) by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
+    """Follow ``path`` (a :class:`hydromanip.physics.paths.Path`: the circle, a waypoint
+    spline) by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
 
     e is the position error x_ref - x on the position rows and, on angular rows, the
     orientation error log3(R_0 R^T) against the start orientation R_0 (held constant).

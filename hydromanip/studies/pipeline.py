@@ -11,6 +11,7 @@ from hydromanip.model.arm import Arm
 from hydromanip.physics.drives import Hydraulics, bernoulli_ratio, drive_of
 from hydromanip.physics.dynamics import actuator_forces, joint_torques, rod_velocities
 from hydromanip.physics.feasibility import feasibility
+from hydromanip.physics.joint_motion import JointLog, LogTiming, log_motion
 from hydromanip.physics.kinematics import KinematicsBatch, evaluate
 from hydromanip.physics.measures import (
     ELLIPSOIDS,
@@ -19,7 +20,6 @@ from hydromanip.physics.measures import (
     rank_rtol,
     singular_values_and_det,
 )
-from hydromanip.physics.joint_motion import JointLog, LogTiming, log_motion
 from hydromanip.physics.paths import Path
 from hydromanip.physics.trajectory import Circle, JointTrajectory, Task, track
 
