@@ -457,6 +457,17 @@ def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, 
     return ok
 
 
+def _first_singular(arm: Arm, Q: np.ndarray, task: Task, damped: np.ndarray) -> int | None:
+    """The first sample where the rate solve was damped or the task Jacobian's singular values
+    have sigma_min < _DAMP_BELOW sigma_max (the LU pivot test misses a J whose first column
+    vanishes), or None."""
+    from hydromanip.physics.kinematics import evaluate
+
+    s = np.linalg.svd(evaluate(arm, Q, task.rows).J * task.weights[:, None], compute_uv=False)
+    bad = damped | (s[:, -1] < _DAMP_BELOW * s[:, 0])
+    return int(np.argmax(bad)) if bad.any() else None
+
+
 def track(
     arm: Arm,
     path: Path,
@@ -621,8 +632,8 @@ def track(
             f"{path.fix}",
             params=path.params,
         )
-    if path.stop_at_singular and damped.any():
-        k = int(np.argmax(damped))
+    k = _first_singular(arm, Q, task, damped) if path.stop_at_singular else None
+    if k is not None:
         raise TrajectoryError(
             f"the {path.name} passes through a singular pose of the arm at t = {t[k]:.3f} s "
             f"({np.round(x_ref[k], 4).tolist()} m): the joint rates there are unbounded; "
