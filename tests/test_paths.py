@@ -155,3 +155,39 @@ def test_bad_waypoint_file_names_the_row_and_column(text, fragment, tmp_path):
         read_waypoints(path)
     assert fragment in str(exc.value) and "\n" not in str(exc.value)
     assert exc.value.params == ("path",)
+
+
+def test_run_with_a_path_writes_every_output(tmp_path, capsys):
+    """``hydromanip run --path``: x_ref in timeseries.csv is the spline at the samples (the
+    waypoints themselves at their times), the summary per lap for the closed path."""
+    from hydromanip.cli import main
+    from hydromanip.io.output import read_timeseries
+
+    t, x = _circle_waypoints(Circle(), 40)
+    csv = _write(tmp_path / "c.csv", "t,x,y,z", np.column_stack([t, x]))
+    out = tmp_path / "o"
+    code = main(
+        ["run", "--path", str(csv), "--rate", "100", "--no-viewer", "--quiet", "--out", str(out)]
+    )
+    assert code == 0, capsys.readouterr().err
+    for name in ("timeseries.csv", "summary.json", "ellipsoids.html", "figures/ee_path.png"):
+        assert (out / name).is_file(), name
+    ts = read_timeseries(out / "timeseries.csv")
+    k = np.round(t[:-1] * 100).astype(int)  # the waypoints' samples (every 10 ms)
+    np.testing.assert_allclose(
+        np.column_stack([ts[c][k] for c in ("x_ref", "y_ref", "z_ref")]), x[:-1], rtol=0, atol=1e-12
+    )
+    s = __import__("json").loads((out / "summary.json").read_text())
+    assert s["config"]["closed"] is True and "energy_per_lap_J" in s and "energy_total_J" in s
+
+
+def test_waypoint_out_of_reach_on_the_command_line_is_one_line(tmp_path, capsys):
+    from hydromanip.cli import main
+
+    csv = _write(
+        tmp_path / "far.csv", "t,x,y,z", [[0, 0.8, 0, 0], [1, 2.0, 0, 0], [2, 0.8, 0.1, 0]]
+    )
+    code = main(["run", "--path", str(csv), "--no-viewer", "--quiet", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "the path leaves the workspace" in err and err.rstrip().endswith("(options: --path)")

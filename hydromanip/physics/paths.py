@@ -1,6 +1,6 @@
 """The task paths the tracker (:func:`hydromanip.physics.trajectory.track`) follows: the
 :class:`Circle` and a :class:`WaypointPath` through Cartesian waypoints; both are a
-:class:`Path` (docs/physics.md §4)."""
+:class:`Path` (docs/physics.md §4.1, §4.4)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Measured chamber pressures of a joint log beside the model's: differences per actuator and
-the inlet hydraulic energy the measured pressures give (docs/physics.md §7.3)."""
+the inlet hydraulic energy the measured pressures give (docs/physics.md §7.4)."""
 
 from __future__ import annotations
 
