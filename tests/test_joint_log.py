@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from hydromanip.cli import main
-from hydromanip.errors import InputError
 from hydromanip.io.joint_log import read_joint_log
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm

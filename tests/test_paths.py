@@ -3,6 +3,7 @@ sample, a straight line's closed-form inverse kinematics, and their errors."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,6 @@ from hydromanip.physics.paths import Circle, WaypointPath
 from hydromanip.physics.trajectory import Task, track
 from hydromanip.studies.pipeline import analyse_circle
 from hydromanip.studies.summary import summarise
-
 
 ROOT = Path(__file__).resolve().parent.parent
 URDF = ROOT / "examples" / "planar_2link.urdf"
@@ -177,7 +177,7 @@ def test_run_with_a_path_writes_every_output(tmp_path, capsys):
     np.testing.assert_allclose(
         np.column_stack([ts[c][k] for c in ("x_ref", "y_ref", "z_ref")]), x[:-1], rtol=0, atol=1e-12
     )
-    s = __import__("json").loads((out / "summary.json").read_text())
+    s = json.loads((out / "summary.json").read_text())
     assert s["config"]["closed"] is True and "energy_per_lap_J" in s and "energy_total_J" in s
 
 
