@@ -377,13 +377,13 @@ def _vector_space(arm: Arm) -> bool:
     return arm.model.nq == arm.model.nv and chain_of(arm) is not None
 
 
-def samples_per_step(arm: Arm, circle: Path) -> int:
+def samples_per_step(arm: Arm, path: Path) -> int:
     """Samples per internal RK4 step of :func:`track`: the most whose step is no longer than
     min(2 ms, period / 2000), at least 1 (always 1 where q is not a plain vector)."""
     if not _vector_space(arm):
         return 1
-    longest = min(_MAX_STEP, circle.period / _MIN_STEPS_PER_LAP)
-    return max(1, math.floor(longest * circle.rate * (1 + 1e-12)))
+    longest = min(_MAX_STEP, path.period / _MIN_STEPS_PER_LAP)
+    return max(1, math.floor(longest * path.rate * (1 + 1e-12)))
 
 
 def _step_nodes(n_lap: int, per_step: int) -> np.ndarray:
