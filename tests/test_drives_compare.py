@@ -248,3 +248,24 @@ def test_compare_bad_drive_options_exit_2_with_one_line(tmp_path, capsys, extra,
     assert code == 2 and message in err and err.count("\n") == 1
     assert "(options: --drive" in err
     assert not out.exists()
+
+
+def test_compare_takes_a_joint_log_and_reports_each_drive_as_its_own_run(tmp_path, capsys):
+    """A joint log (no IK) under two drives: totals over the run, not per lap, each equal to
+    what ``hydromanip run`` reports for the same log and drive (the same pipeline: to
+    round-off of the summation)."""
+    log = tmp_path / "log.csv"
+    t = np.arange(200) / 100.0
+    q = np.column_stack([0.1 * np.sin(t), -0.5 + 0.1 * np.sin(t), 1.4 + 0.1 * np.cos(t)])
+    np.savetxt(log, np.column_stack([t, q]), delimiter=",", header="t,joint1,joint2,joint3",
+               comments="")  # fmt: skip
+    out = tmp_path / "cmp"
+    argv = ["--joint-trajectory", str(log), "--quiet"]
+    assert (
+        main(["compare", "--drives", "constant_pressure,electric", *argv, "--out", str(out)]) == 0
+    )
+    data = json.loads((out / "compare.json").read_text())
+    assert all("energy_total_J" in d and "energy_per_lap_J" not in d for d in data["drives"])
+    assert main(["run", *argv, "--no-viewer", "--out", str(tmp_path / "run")]) == 0
+    run = json.loads((tmp_path / "run" / "summary.json").read_text())["energy_total_J"]
+    assert data["drives"][0]["energy_total_J"]["supply"] == pytest.approx(run["supply"], rel=1e-12)

@@ -10,8 +10,11 @@ from pathlib import Path
 from hydromanip.cli.common import (
     add_arm_options,
     add_circle_options,
+    add_path_options,
     add_task_options,
     load_arm,
+    log_rate,
+    path_from_args,
     run_config,
 )
 from hydromanip.errors import ConfigError
@@ -23,6 +26,7 @@ DEFAULT_DRIVES = "constant_pressure,load_sensing,displacement_control,electric"
 def add_options(p: argparse.ArgumentParser) -> None:
     add_arm_options(p)
     add_circle_options(p)
+    add_path_options(p)
     add_task_options(p)
     p.add_argument(
         "--drives",
@@ -99,6 +103,7 @@ def compare(args: argparse.Namespace) -> int:
     and print the table (energy per lap [J] by drive and loss, Spearman rho of each measure
     with the supply power)."""
     from hydromanip.io.output import check_writable, result_set, write_json
+    from hydromanip.physics.joint_motion import JointLog, log_motion
     from hydromanip.physics.trajectory import Task
     from hydromanip.studies.compare import compare_drives, format_comparison
     from hydromanip.viz.compare_plots import write_compare_figure
@@ -107,10 +112,18 @@ def compare(args: argparse.Namespace) -> int:
     specs = _drive_specs(args)
     arm, config = load_arm(args)
     task = Task(args.task_axes, args.length_scale)
-    circle = _circle(args, arm, config, task)
-    run = run_config(args, arm, config, task, circle, drives=[k for k, _ in specs])
+    own, traj = path_from_args(args, arm), None
+    if own is None:
+        path = _circle(args, arm, config, task)
+        run = run_config(args, arm, config, task, path, drives=[k for k, _ in specs])
+    elif isinstance(own, JointLog):
+        traj, path, _ = log_motion(arm, own, log_rate(args), task)
+        run = run_config(args, arm, config, task, joint_trajectory=own.source)
+    else:
+        path = own
+        run = run_config(args, arm, config, task, path=own.source, closed=own.periodic)
     comparison = compare_drives(
-        arm, circle, specs, task, args.power_pressure, config=run, progress=not args.quiet
+        arm, path, specs, task, args.power_pressure, config=run, progress=not args.quiet, traj=traj
     )
     with result_set(args.out) as stage:
         write_json(stage / "compare.json", comparison.as_dict(run))

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from hydromanip.model.actuators import Circuit
 from hydromanip.model.arm import Arm
 from hydromanip.physics.drives import LOSS_KINDS, Electric, drive_of, with_drive
-from hydromanip.physics.trajectory import Circle, Task, track
+from hydromanip.physics.trajectory import Circle, JointTrajectory, Task, track
 from hydromanip.studies.pipeline import Result, analyse_trajectory
 from hydromanip.studies.summary import summarise
 
@@ -42,12 +42,10 @@ class DriveRun:
         """The JSON entry of the drive: energies per lap [J], peak supply power [W],
         feasibility, the Spearman and Pearson correlation of each measure with P_supply, the
         Table 2 check, and for an electric drive its motors (nominal or from the TOML)."""
-        s = self.summary
+        s, key = self.summary, energy_key(self.summary)
         entry = {
             "drive": self.kind,
-            "energy_per_lap_J": {
-                k: s["energy_per_lap_J"][k] for k in ("supply", "mechanical", "losses")
-            },
+            key: {k: s[key][k] for k in ("supply", "mechanical", "losses")},
             "peak_supply_W": s["peak_power_W"]["supply"],
             "feasible": s["feasibility"]["feasible"],
             "infeasible_samples": s["feasibility"]["infeasible_samples"],
@@ -84,6 +82,11 @@ def _progress(total: int, enabled: bool):
     return tqdm(total=total, desc="drives", unit=" drive", disable=not enabled, delay=2.0)
 
 
+def energy_key(summary: dict) -> str:
+    """``"energy_per_lap_J"`` for a periodic path, else ``"energy_total_J"`` (the whole run)."""
+    return "energy_per_lap_J" if "energy_per_lap_J" in summary else "energy_total_J"
+
+
 def compare_drives(
     arm: Arm,
     circle: Circle,
@@ -92,24 +95,27 @@ def compare_drives(
     power_pressure_variant: str = "supply",
     config: dict | None = None,
     progress: bool = False,
+    traj: JointTrajectory | None = None,
 ) -> Comparison:
-    """Follow ``circle`` once and analyse the motion under each of ``drives``.
+    """Follow ``circle`` once (any path of :func:`~hydromanip.physics.trajectory.track`) and
+    analyse the motion under each of ``drives``.
 
     Args:
         arm: The arm (its own circuit is replaced by each drive in turn).
-        circle: The path.
+        circle: The path (with ``traj``: its timing, e.g. a joint log's).
         drives: (kind, overrides) pairs: see :func:`hydromanip.physics.drives.with_drive`.
         task: The task space (default: position).
         power_pressure_variant: P_p of the power maps for the valve drives ("supply": p_s or
             p_LS); the electric drive has only "supply".
         config: Recorded in each summary.
         progress: A tqdm bar on stderr (shown after 2 s).
+        traj: The joint motion, when it is given (a joint log) rather than tracked.
 
     Raises:
         ConfigError: A bad drive kind or parameter (before any analysis).
     """
     arms = [(kind, with_drive(arm, kind, overrides)) for kind, overrides in drives]
-    traj = track(arm, circle, task)
+    traj = track(arm, circle, task) if traj is None else traj
     runs = []
     with _progress(len(arms), progress) as bar:
         for kind, driven in arms:
@@ -120,11 +126,12 @@ def compare_drives(
 
 
 def energy_rows(comparison: Comparison) -> list[dict]:
-    """Per drive: supply, net mechanical work and each loss per lap [J] (supply = mechanical +
-    the losses, (P57)), and the peak supply power [W]."""
+    """Per drive: supply, net mechanical work and each loss per lap (or over the whole run of
+    an open path) [J] (supply = mechanical + the losses, (P57)), and the peak supply power
+    [W]."""
     rows = []
     for run in comparison.runs:
-        e = run.summary["energy_per_lap_J"]
+        e = run.summary[energy_key(run.summary)]
         rows.append(
             {"drive": run.kind, "supply": e["supply"], "mechanical": e["mechanical"]}
             | {k: e["losses"][k] for k in LOSS_KINDS}
@@ -140,7 +147,8 @@ def format_comparison(comparison: Comparison) -> str:
     head = ["drive", "supply", "mech.", *LOSS_KINDS, "peak [kW]", "feasible"]
     widths = [22, 11, 11, *(11 for _ in LOSS_KINDS), 11, 10]
     fmt = "".join(f"{{:>{w}}}" if i else f"{{:<{w}}}" for i, w in enumerate(widths))
-    lines = ["energy per lap [J] (supply = mech. + losses)", fmt.format(*head)]
+    per = "per lap" if energy_key(comparison.runs[0].summary) == "energy_per_lap_J" else "total"
+    lines = [f"energy {per} [J] (supply = mech. + losses)", fmt.format(*head)]
     for row in energy_rows(comparison):
         values = [row["supply"], row["mechanical"], *(row[k] for k in LOSS_KINDS)]
         lines.append(

@@ -44,6 +44,16 @@ def _energies(result: Result, cols: dict, of) -> dict:
     }
 
 
+def _scaled(energies, factor: float):
+    """``energies`` (numbers, lists and dicts of them; None where a drive has none) times
+    ``factor``."""
+    if isinstance(energies, dict):
+        return {k: _scaled(v, factor) for k, v in energies.items()}
+    if isinstance(energies, list):
+        return [_scaled(v, factor) for v in energies]
+    return None if energies is None else energies * factor
+
+
 def _path_extras(result: Result, cols: dict) -> dict:
     """What a run that is not a periodic path adds: its length, energies per metre of it;
     a joint log's sampling and measured pressures (:mod:`hydromanip.studies.measured`)."""
@@ -55,11 +65,7 @@ def _path_extras(result: Result, cols: dict) -> dict:
         length = float(np.linalg.norm(np.diff(result.kin.x, axis=0), axis=1).sum())
         out["path_length_m"] = length
         if length > 0:
-            e = _energies(result, cols, total)
-            out["energy_per_metre_J_per_m"] = {
-                k: ([x / length for x in v] if isinstance(v, list) else v / length)
-                for k, v in e.items()
-            }
+            out["energy_per_metre_J_per_m"] = _scaled(_energies(result, cols, total), 1 / length)
     if isinstance(result.path, LogTiming):
         p = result.path
         out["joint_log"] = {

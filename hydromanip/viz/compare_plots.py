@@ -43,8 +43,11 @@ def _bars(ax, comparison: Comparison) -> None:
         ax.annotate(f"{r['supply']:.4g} J", (i, r["supply"]), ha="center", va="bottom", fontsize=8)
     ax.set_ylim(0, 1.12 * top)
     ax.set_xticks(list(x), names, fontsize=8)
-    ax.set_ylabel("energy per lap [J]")
-    ax.set_title("Energy per lap: supply = net mechanical work + losses")
+    from hydromanip.studies.compare import energy_key
+
+    per = "per lap" if energy_key(comparison.runs[0].summary) == "energy_per_lap_J" else "total"
+    ax.set_ylabel(f"energy {per} [J]")
+    ax.set_title(f"Energy {per}: supply = net mechanical work + losses")
     ax.legend(fontsize=8)
 
 
