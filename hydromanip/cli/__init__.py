@@ -1,4 +1,4 @@
-"""The command line: ``hydromanip run|view|urdf|map|optimize`` (``scripts/run_circle.py`` is
+"""The command line: ``hydromanip run|view|urdf|map|optimize|study|reproduce`` (``scripts/run_circle.py`` is
 ``run``)."""
 
 from __future__ import annotations
@@ -9,7 +9,9 @@ import warnings
 
 from hydromanip.cli import map as map_cmd
 from hydromanip.cli import optimize as optimize_cmd
+from hydromanip.cli import reproduce as reproduce_cmd
 from hydromanip.cli import run as run_cmd
+from hydromanip.cli import study as study_cmd
 from hydromanip.cli import urdf as urdf_cmd
 from hydromanip.cli import view as view_cmd
 from hydromanip.cli.common import option_hint
@@ -50,6 +52,13 @@ def build_parser() -> argparse.ArgumentParser:
             optimize_cmd,
             optimize_cmd.optimize,
             "where to put the circle: the placement of least pump energy per lap",
+        ),
+        ("study", study_cmd, study_cmd.study, "does a measure predict energy? a designed sample"),
+        (
+            "reproduce",
+            reproduce_cmd,
+            reproduce_cmd.reproduce,
+            "the paper's claims under each reading of what it leaves open",
         ),
     )
     for name, module, func, text in commands:

@@ -1,0 +1,50 @@
+"""``hydromanip reproduce``: the paper's claims (Table 2's signs, a mean cross-correlation of
+0.882) against the model under each reading of what the paper leaves open (docs/reproduce.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hydromanip.cli.common import add_arm_options, add_circle_options
+
+DEFAULT_REPRODUCE_OUT = Path("results/reproduce")
+
+
+def add_options(p: argparse.ArgumentParser) -> None:
+    """Options of ``reproduce``: the arm and the circle as for ``run`` (the power signal, P_p
+    and the rest are the readings tried, not options)."""
+    add_arm_options(p)
+    add_circle_options(p)
+    p.add_argument(
+        "--payload", type=float, default=0.0, help="point mass at the end effector [kg] (default 0)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_REPRODUCE_OUT,
+        help=f"output directory (default {DEFAULT_REPRODUCE_OUT})",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    # What ``run``'s analysis reads and this command fixes: the task space and P_p = supply
+    # (the chamber reading is computed beside it).
+    p.set_defaults(task_axes="xyz", length_scale=1.0, power_pressure="supply", strict=False)
+
+
+def reproduce(args: argparse.Namespace) -> int:
+    """Run the circle once (as ``run``) and test the paper's claims under every reading."""
+    from hydromanip.cli.run import analyse
+    from hydromanip.io.output import check_writable, result_set
+    from hydromanip.io.study_files import write_reproduce
+    from hydromanip.studies.reproduce import format_table
+    from hydromanip.studies.reproduce import reproduce as reproduce_claims
+
+    check_writable(args.out)
+    result, _ = analyse(args)
+    table = reproduce_claims(result)
+    with result_set(args.out) as stage:
+        write_reproduce(table, stage)
+    if not args.quiet:
+        print(format_table(table))
+        print(f"results written to {args.out}/")
+    return 0

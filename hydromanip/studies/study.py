@@ -1,0 +1,438 @@
+"""Does a manipulability measure predict pump energy? A designed sample of placements (issue 17).
+
+The circle's placement (its centre, and with a tilt its plane's two tilt angles) is drawn
+uniformly from the feasible part of a box: a scrambled Sobol sequence
+(:class:`scipy.stats.qmc.Sobol`, seeded) over the box, each point evaluated by
+:class:`hydromanip.studies.optimize.Evaluator` (``analyse_circle`` at the search rate, one lap,
+the worker pool of ``optimize``), the infeasible ones rejected, until ``n`` feasible placements.
+Rejection keeps the accepted points uniform over the feasible region (they are the sequence's
+points that fall in it); they are the first ``n`` feasible points in the sequence's order, so
+the sample does not depend on the number of workers.
+
+For every drive and every measure of :data:`hydromanip.physics.measures.MEASURE_NAMES` (lap
+means), against the energy per lap drawn from the source (the drive's supply power, ``P_pump``):
+
+- Spearman's rho (:func:`hydromanip.studies.correlation.spearman`) with a 95 % bootstrap
+  interval (:func:`scipy.stats.bootstrap`, paired resampling of the placements, BCa, seeded);
+- Pearson's r (:func:`hydromanip.studies.correlation.pearson`);
+- the choice ratio: the energy at the sampled placement with the measure's best value, divided
+  by the least energy in the sample. "Best" is the direction that lowers energy by the sign of
+  rho over this same sample (rho > 0: the smallest value; rho < 0: the largest); for the MPE
+  measures also by the sign of the paper's Table 2. The least energy is the minimum over the
+  ``n`` sampled feasible placements, not refined (``hydromanip optimize`` refines it).
+
+Pure computation: no matplotlib (figures: :mod:`hydromanip.viz.study_plots`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from hydromanip._json import json_safe
+from hydromanip.errors import ConfigError, HydromanipError
+from hydromanip.model.arm import Arm
+from hydromanip.physics.measures import MEASURE_NAMES
+from hydromanip.physics.trajectory import Circle, Task
+from hydromanip.studies.correlation import PAPER_TABLE2, pearson, spearman
+from hydromanip.studies.optimize import Box, Candidate, Evaluator, SearchSettings, workspace_box
+
+#: The drives a study can be run with. physics/drives.py has no registry of drive kinds yet
+#: (the circuits issue adds one); until then only the paper's constant-pressure circuit.
+DRIVES = ("constant_pressure",)
+
+#: Placements evaluated per batch (a multiple of the Sobol base 2; a batch is one map of the
+#: worker pool).
+BATCH = 64
+
+
+def _arm_with_drive(arm: Arm, kind: str) -> Arm:
+    """``arm`` driven by the drive ``kind`` of :data:`DRIVES`.
+
+    A local adapter: physics/drives.py does not yet offer a ``with_drive(arm, kind)``; the arm's
+    own ``[circuit]`` table is the constant-pressure circuit, so that drive is the arm as it is.
+
+    Raises:
+        ConfigError: ``kind`` is not one of :data:`DRIVES`.
+    """
+    if kind not in DRIVES:
+        raise ConfigError(
+            f"drive {kind!r} is not one of: {', '.join(DRIVES)}", params=("drives",)
+        )
+    return arm
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """The design of the study.
+
+    Attributes:
+        n: Feasible placements per drive.
+        search_rate: Sampling rate of each evaluation [Hz] (one lap).
+        tilt_deg: Largest tilt of the circle's plane about x and about y [deg] (0: no tilt).
+        seed: Seed of the Sobol scrambling and of the bootstrap.
+        resamples: Bootstrap resamples.
+        max_draws: Largest number of Sobol points evaluated per drive.
+        drives: Drive names of :data:`DRIVES`.
+        workers: Processes evaluating placements (1: in this process).
+    """
+
+    n: int = 500
+    search_rate: float = 50.0
+    tilt_deg: float = 0.0
+    seed: int = 0
+    resamples: int = 9999
+    max_draws: int = 1 << 15
+    drives: tuple[str, ...] = ("constant_pressure",)
+    workers: int = 1
+
+    def __post_init__(self):
+        for name, low in (("n", 3), ("resamples", 2), ("max_draws", 1), ("workers", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < low:
+                raise ConfigError(
+                    f"{name} must be a whole number >= {low}, got {v}", params=(name,)
+                )
+        if not self.drives:
+            raise ConfigError("drives: give at least one drive", params=("drives",))
+        for kind in self.drives:
+            if kind not in DRIVES:
+                raise ConfigError(
+                    f"drive {kind!r} is not one of: {', '.join(DRIVES)}", params=("drives",)
+                )
+        # The rest is checked where it is used, with optimize's messages.
+        self.search()
+
+    def search(self) -> SearchSettings:
+        """optimize's settings for the evaluations (margin 0: feasible is feasible)."""
+        return SearchSettings(
+            grid=0,
+            search_rate=self.search_rate,
+            margin=0.0,
+            tilt_deg=self.tilt_deg,
+            seed=self.seed,
+            workers=self.workers,
+        )
+
+
+@dataclass(frozen=True)
+class DriveSample:
+    """The feasible placements of one drive, in Sobol order.
+
+    Attributes:
+        drive: Drive name.
+        candidates: The ``n`` accepted (feasible) placements.
+        draws: Sobol points evaluated to find them.
+        reachable: How many of those the arm could follow.
+        energy: Energy per lap from the source [J], (n,).
+        measures: Lap mean of each measure, (n,) each (inf where a sample is singular).
+    """
+
+    drive: str
+    candidates: list[Candidate]
+    draws: int
+    reachable: int
+    energy: np.ndarray
+    measures: dict[str, np.ndarray]
+
+
+def sobol_points(bounds: Sequence[tuple[float, float]], start: int, count: int, seed: int):
+    """Points ``start .. start + count - 1`` of the scrambled Sobol sequence (seed ``seed``)
+    scaled to ``bounds``, shape (count, len(bounds))."""
+    from scipy.stats import qmc
+
+    lo, hi = np.array(bounds, float).T
+    sobol = qmc.Sobol(len(bounds), scramble=True, rng=np.random.default_rng(seed))
+    if start:
+        sobol.fast_forward(start)
+    return lo + sobol.random(count) * (hi - lo)
+
+
+def sample_feasible(ev: Evaluator, n: int, seed: int, max_draws: int, bar=None) -> tuple:
+    """The first ``n`` feasible placements of the Sobol sequence over ``ev.bounds()``.
+
+    Returns:
+        (accepted candidates, points drawn, reachable count).
+
+    Raises:
+        HydromanipError: Fewer than ``n`` feasible placements in ``max_draws`` points.
+    """
+    if ev.dim == 0:
+        raise ConfigError(
+            "the box holds every axis fixed: a study needs at least one free axis or a tilt",
+            params=("box", "tilt"),
+        )
+    accepted: list[Candidate] = []
+    drawn = reachable = 0
+    while len(accepted) < n and drawn < max_draws:
+        count = min(BATCH, max_draws - drawn)
+        pts = sobol_points(ev.bounds(), drawn, count, seed)
+        for c in ev.evaluate(pts, "study"):
+            drawn += 1
+            reachable += c.reachable
+            if c.feasible and len(accepted) < n:
+                accepted.append(c)
+                if bar is not None:
+                    bar.update(1)
+    if len(accepted) < n:
+        raise HydromanipError(
+            f"only {len(accepted)} of {n} feasible placements in {drawn} draws ({reachable} "
+            "reachable); lower n, widen the box, reduce the radius or raise max_draws",
+            params=("n", "box", "radius"),
+        )
+    return accepted, drawn, reachable
+
+
+def run_drive(
+    arm: Arm,
+    template: Circle,
+    box: Box,
+    settings: StudySettings,
+    drive: str,
+    task: Task | None = None,
+    bar=None,
+) -> DriveSample:
+    """Sample ``settings.n`` feasible placements of ``template`` for ``drive``."""
+    ev = Evaluator(_arm_with_drive(arm, drive), template, box, settings.search(), task)
+    ev.start_workers()
+    try:
+        cands, drawn, reachable = sample_feasible(
+            ev, settings.n, settings.seed, settings.max_draws, bar
+        )
+    finally:
+        ev.stop_workers()
+    energy = np.array([c.energy for c in cands])
+    measures = {m: np.array([c.measures[m] for c in cands]) for m in MEASURE_NAMES}
+    return DriveSample(drive, cands, drawn, reachable, energy, measures)
+
+
+# --- statistics ---------------------------------------------------------------------------
+
+
+def _spearman_vectorised(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Spearman's rho along ``axis`` of a batch of resamples (scipy's ranks and Pearson)."""
+    from scipy.stats import pearsonr, rankdata
+
+    rx, ry = rankdata(x, axis=axis), rankdata(y, axis=axis)
+    return pearsonr(rx, ry, axis=axis).statistic
+
+
+def spearman_ci(
+    x: np.ndarray, y: np.ndarray, seed: int, resamples: int = 9999
+) -> tuple[float, float] | None:
+    """95 % bootstrap interval of Spearman's rho of paired ``x``, ``y`` (BCa; placements
+    resampled with their pairs; :func:`scipy.stats.bootstrap` with ``rng`` seeded by
+    ``seed``); None if it is undefined (flat data, or a degenerate resample distribution)."""
+    import warnings
+
+    from scipy.stats import bootstrap
+
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore")  # flat resamples: NaN statistic, reported as None
+        res = bootstrap(
+            (x, y),
+            _spearman_vectorised,
+            n_resamples=resamples,
+            paired=True,
+            vectorized=True,
+            batch=max(1, 2_000_000 // max(1, len(x))),
+            confidence_level=0.95,
+            method="BCa",
+            rng=np.random.default_rng(seed),
+        )
+    lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    return (lo, hi) if math.isfinite(lo) and math.isfinite(hi) else None
+
+
+def _direction(sign: float) -> str | None:
+    """"min" where the measure rises with energy, "max" where it falls, None without a sign."""
+    return None if sign == 0 else ("min" if sign > 0 else "max")
+
+
+def choice_ratio(values: np.ndarray, energy: np.ndarray, direction: str | None) -> float | None:
+    """Energy at the placement whose ``values`` are best in ``direction`` ("min"/"max"; ties:
+    the first in sample order), over the least energy of the sample; None without a
+    direction or a finite value."""
+    ok = np.isfinite(values)
+    if direction is None or not ok.any():
+        return None
+    v = np.where(ok, values if direction == "min" else -values, np.inf)
+    return float(energy[int(np.argmin(v))] / energy.min())
+
+
+def measure_stats(
+    measures: dict[str, np.ndarray], energy: np.ndarray, seed: int, resamples: int = 9999
+) -> dict[str, dict]:
+    """Per measure: Spearman rho, its 95 % interval, Pearson r and the choice ratios (see the
+    module's docstring), over the finite pairs."""
+    out = {}
+    for i, (name, x) in enumerate(measures.items()):
+        ok = np.isfinite(x) & np.isfinite(energy)
+        rho = spearman(x[ok], energy[ok])
+        ci = None if rho is None else spearman_ci(x[ok], energy[ok], seed + i, resamples)
+        sign = 0 if rho is None or abs(rho) < 1e-12 else int(np.sign(rho))
+        row = {
+            "spearman": rho,
+            "ci95": None if ci is None else list(ci),
+            "pearson": pearson(x[ok], energy[ok]),
+            "direction": _direction(sign),
+            "choice_ratio": choice_ratio(x, energy, _direction(sign)),
+            "n_finite": int(ok.sum()),
+        }
+        paper = PAPER_TABLE2.get(name.rsplit("_", 1)[1]) if name.startswith("mpe") else None
+        if paper is not None:
+            row["table2_sign"] = paper
+            row["table2_direction"] = _direction(paper)
+            row["choice_ratio_table2"] = choice_ratio(x, energy, _direction(paper))
+        out[name] = row
+    return out
+
+
+# --- the study ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """Everything a study found (see :func:`run_study`)."""
+
+    template: Circle
+    box: Box
+    settings: StudySettings
+    search_circle: Circle
+    samples: dict[str, DriveSample]
+    stats: dict[str, dict[str, dict]]
+    config: dict
+
+    def as_dict(self) -> dict:
+        """The ``study.json`` content (non-finite numbers as null)."""
+        s = self.settings
+        drives = {}
+        for name, d in self.samples.items():
+            best = int(np.argmin(d.energy))
+            c = d.candidates[best]
+            drives[name] = {
+                "n": len(d.candidates),
+                "draws": d.draws,
+                "reachable": d.reachable,
+                "acceptance": len(d.candidates) / d.draws,
+                "energy_per_lap_J": {
+                    "min": float(d.energy.min()),
+                    "median": float(np.median(d.energy)),
+                    "max": float(d.energy.max()),
+                },
+                "best": {
+                    "how": "minimum of the energy over the n sampled feasible placements "
+                    "(not refined)",
+                    "energy_per_lap_J": float(d.energy[best]),
+                    "center_m": list(c.center),
+                    "tilt_deg": [math.degrees(a) for a in c.tilt],
+                },
+                "measures": self.stats[name],
+            }
+        return json_safe(
+            {
+                "config": self.config,
+                "task": {
+                    "radius_m": self.template.radius,
+                    "normal": list(self.template.normal),
+                    "period_s": self.template.period,
+                },
+                "design": {
+                    "box": self.box.as_dict(),
+                    "tilt_max_deg": s.tilt_deg,
+                    "sequence": "scrambled Sobol (scipy.stats.qmc.Sobol), rejection of "
+                    "infeasible placements, the first n feasible in sequence order",
+                    "seed": s.seed,
+                    "evaluation_rate_Hz": self.search_circle.rate,
+                    "evaluation_laps": self.search_circle.laps,
+                    "energy": "energy per lap from the source (P_pump), one lap",
+                    "measures": "lap mean of each measure",
+                    "bootstrap": f"scipy.stats.bootstrap, BCa, {s.resamples} paired "
+                    "resamples, 95 %",
+                    "direction": "the sign of Spearman's rho over the same sample (rho > 0: "
+                    "the smallest value is best); MPE also by the paper's Table 2 sign",
+                },
+                "drives": drives,
+            }
+        )
+
+
+def run_study(
+    arm: Arm,
+    template: Circle,
+    task: Task | None = None,
+    settings: StudySettings | None = None,
+    box: Box | None = None,
+    config: dict | None = None,
+    progress: bool = False,
+) -> StudyResult:
+    """Sample feasible placements of ``template`` for each drive and correlate every measure
+    with the energy per lap (module docstring).
+
+    Args:
+        arm: The arm.
+        template: The task: radius, normal (untilted), period; its centre is sampled.
+        task: Task space (default position).
+        settings: The design (default :class:`StudySettings`).
+        box: Centres sampled (default ``optimize``'s :func:`workspace_box`).
+        config: Run configuration recorded in ``study.json``.
+        progress: A tqdm bar on stderr (total: n per drive, counted in feasible placements).
+
+    Raises:
+        HydromanipError: Bad settings, or too few feasible placements (says what to change).
+    """
+    settings = settings or StudySettings()
+    task = task or Task()
+    box = box or workspace_box(arm, template, task, seed=settings.seed)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        total = settings.n * len(settings.drives)
+        bar = tqdm(total=total, desc="feasible placements", unit="placement", leave=False)
+    try:
+        samples = {
+            d: run_drive(arm, template, box, settings, d, task, bar) for d in settings.drives
+        }
+    finally:
+        if bar is not None:
+            bar.close()
+    stats = {
+        d: measure_stats(s.measures, s.energy, settings.seed, settings.resamples)
+        for d, s in samples.items()
+    }
+    search = replace(template, rate=min(settings.search_rate, template.rate), laps=1)
+    return StudyResult(template, box, settings, search, samples, stats, dict(config or {}))
+
+
+def format_table(study: dict) -> str:
+    """The terminal table of ``study.json``: per drive, per measure, rho [95 % CI], r and the
+    choice ratio (dimensionless; energies in J per lap)."""
+    lines = []
+    for drive, d in study["drives"].items():
+        e = d["energy_per_lap_J"]
+        lines.append(
+            f"drive {drive}: {d['n']} feasible placements of {d['draws']} drawn; energy per "
+            f"lap [J] min {e['min']:.5g}, median {e['median']:.5g}, max {e['max']:.5g}"
+        )
+        lines.append(
+            f"{'measure':<20}{'Spearman':>9}  {'95 % CI':<17}{'Pearson':>8}  best at  "
+            f"{'energy / min':>12}  {'Table 2 dir.':>12}"
+        )
+        for name, r in d["measures"].items():
+            ci = r["ci95"]
+            cis = "-" if ci is None else f"[{ci[0]:+.3f}, {ci[1]:+.3f}]"
+            t2 = r.get("choice_ratio_table2")
+            lines.append(
+                f"{name:<20}{_f(r['spearman'], '+.3f'):>9}  {cis:<17}"
+                f"{_f(r['pearson'], '+.3f'):>8}  {r['direction'] or '-':<7}"
+                f"{_f(r['choice_ratio'], '.4f'):>13}  {_f(t2, '.4f') if 'table2_sign' in r else '':>12}"
+            )
+    return "\n".join(lines)
+
+
+def _f(v, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
