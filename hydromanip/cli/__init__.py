@@ -1,5 +1,5 @@
-"""The command line: ``hydromanip run|view|urdf|map|optimize|study|reproduce`` (``scripts/run_circle.py`` is
-``run``)."""
+"""The command line: ``hydromanip run|view|urdf|map|optimize|study|reproduce``
+(``scripts/run_circle.py`` is ``run``)."""
 
 from __future__ import annotations
 

@@ -38,7 +38,10 @@ def add_options(p: argparse.ArgumentParser) -> None:
         "(default 0)",
     )
     p.add_argument(
-        "--n", type=int, default=500, help="feasible placements per drive (default 500)"
+        "--n",
+        type=int,
+        default=200,
+        help="feasible placements per drive (default 200: ~2-4 min on a 2-core machine)",
     )
     p.add_argument(
         "--drives",
@@ -55,9 +58,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
         metavar="HZ",
         help="sampling rate of each placement's evaluation, one lap [Hz] (default 50)",
     )
-    p.add_argument(
-        "--resamples", type=int, default=9999, help="bootstrap resamples (default 9999)"
-    )
+    p.add_argument("--resamples", type=int, default=9999, help="bootstrap resamples (default 9999)")
     p.add_argument(
         "--max-draws",
         type=int,
@@ -123,9 +124,7 @@ def study(args: argparse.Namespace) -> int:
     if radius is None:
         radius = default_radius(arm, task)
     config = run_config(args, arm, config, task)
-    result = run_study(
-        arm, template(radius), task, settings, box, config, progress=not args.quiet
-    )
+    result = run_study(arm, template(radius), task, settings, box, config, progress=not args.quiet)
     with result_set(args.out) as stage:  # all files or none
         summary = write_study(result, stage)
         write_study_figures(result, stage / "figures")

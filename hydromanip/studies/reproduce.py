@@ -82,9 +82,7 @@ def power_signal(result, kind: str) -> np.ndarray:
     hyd = result.hyd
     if kind == "mechanical_abs":
         return np.abs(hyd.P_mech).sum(axis=1)
-    return {"pump": hyd.P_pump, "hydraulic": hyd.P_hyd, "mechanical": hyd.P_mech}[kind].sum(
-        axis=1
-    )
+    return {"pump": hyd.P_pump, "hydraulic": hyd.P_hyd, "mechanical": hyd.P_mech}[kind].sum(axis=1)
 
 
 def mpe_columns(result, power_map: str, axes: str) -> dict[str, np.ndarray]:
@@ -232,7 +230,7 @@ def format_table(table: dict) -> str:
     if closest not in shown:
         shown.append(closest)
     head = (
-        f"{'#':>3}  {"power":<16}{'P_p':<8}{'map':<10}{'axes':<9}{'eq. 24':<46}"
+        f"{'#':>3}  {'power':<16}{'P_p':<8}{'map':<10}{'axes':<9}{'eq. 24':<46}"
         f"{'signs Y C I E':<14}{'cc mean Y, C, I, E':<30}{'max |cc| I':>10}  reproduces"
     )
     lines = [
@@ -247,7 +245,7 @@ def format_table(table: dict) -> str:
         cc = ", ".join(_f(ms[m]["cc_mean"], "+.3f") for m in MEASURES)
         best = _f(ms["isotropy"]["cc_abs_best_mean"], ".3f")
         lines.append(
-            f"{i:>3}  {rd["power"]:<16}{rd['power_pressure']:<8}{rd['map']:<10}"
+            f"{i:>3}  {rd['power']:<16}{rd['power_pressure']:<8}{rd['map']:<10}"
             f"{rd['axes']:<9}{rd['eq24']:<46}{signs:<14}{cc:<30}{best:>10}  "
             f"{'yes' if r['reproduces'] else 'no'}{'  (closest)' if i == closest else ''}"
         )

@@ -59,9 +59,7 @@ def _arm_with_drive(arm: Arm, kind: str) -> Arm:
         ConfigError: ``kind`` is not one of :data:`DRIVES`.
     """
     if kind not in DRIVES:
-        raise ConfigError(
-            f"drive {kind!r} is not one of: {', '.join(DRIVES)}", params=("drives",)
-        )
+        raise ConfigError(f"drive {kind!r} is not one of: {', '.join(DRIVES)}", params=("drives",))
     return arm
 
 
@@ -80,7 +78,7 @@ class StudySettings:
         workers: Processes evaluating placements (1: in this process).
     """
 
-    n: int = 500
+    n: int = 200
     search_rate: float = 50.0
     tilt_deg: float = 0.0
     seed: int = 0
@@ -225,7 +223,8 @@ def spearman_ci(
 ) -> tuple[float, float] | None:
     """95 % bootstrap interval of Spearman's rho of paired ``x``, ``y`` (BCa; placements
     resampled with their pairs; :func:`scipy.stats.bootstrap` with ``rng`` seeded by
-    ``seed``); None if it is undefined (flat data, or a degenerate resample distribution)."""
+    ``seed``); (rho, rho) if every resample gives the same value (BCa is undefined there);
+    None if the interval is undefined otherwise."""
     import warnings
 
     from scipy.stats import bootstrap
@@ -243,12 +242,15 @@ def spearman_ci(
             method="BCa",
             rng=np.random.default_rng(seed),
         )
+    dist = res.bootstrap_distribution
+    if np.isfinite(dist).all() and np.ptp(dist) == 0:  # every resample gives one value
+        return float(dist[0]), float(dist[0])
     lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
     return (lo, hi) if math.isfinite(lo) and math.isfinite(hi) else None
 
 
 def _direction(sign: float) -> str | None:
-    """"min" where the measure rises with energy, "max" where it falls, None without a sign."""
+    """ "min" where the measure rises with energy, "max" where it falls, None without a sign."""
     return None if sign == 0 else ("min" if sign > 0 else "max")
 
 
@@ -269,10 +271,10 @@ def measure_stats(
     """Per measure: Spearman rho, its 95 % interval, Pearson r and the choice ratios (see the
     module's docstring), over the finite pairs."""
     out = {}
-    for i, (name, x) in enumerate(measures.items()):
+    for name, x in measures.items():
         ok = np.isfinite(x) & np.isfinite(energy)
         rho = spearman(x[ok], energy[ok])
-        ci = None if rho is None else spearman_ci(x[ok], energy[ok], seed + i, resamples)
+        ci = None if rho is None else spearman_ci(x[ok], energy[ok], seed, resamples)
         sign = 0 if rho is None or abs(rho) < 1e-12 else int(np.sign(rho))
         row = {
             "spearman": rho,
@@ -425,11 +427,11 @@ def format_table(study: dict) -> str:
         for name, r in d["measures"].items():
             ci = r["ci95"]
             cis = "-" if ci is None else f"[{ci[0]:+.3f}, {ci[1]:+.3f}]"
-            t2 = r.get("choice_ratio_table2")
+            t2 = _f(r.get("choice_ratio_table2"), ".4f") if "table2_sign" in r else ""
             lines.append(
                 f"{name:<20}{_f(r['spearman'], '+.3f'):>9}  {cis:<17}"
                 f"{_f(r['pearson'], '+.3f'):>8}  {r['direction'] or '-':<7}"
-                f"{_f(r['choice_ratio'], '.4f'):>13}  {_f(t2, '.4f') if 'table2_sign' in r else '':>12}"
+                f"{_f(r['choice_ratio'], '.4f'):>13}  {t2:>12}"
             )
     return "\n".join(lines)
 
