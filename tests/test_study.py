@@ -1,0 +1,234 @@
+"""The designed study (hydromanip.studies.study, ``hydromanip study``) and the paper's claims
+under each reading (hydromanip.studies.reproduce, ``hydromanip reproduce``): the statistics
+are scipy's, the sample is uniform over the feasible region, a monotone energy gives rho = 1,
+the baseline reading is run_circle.py's table, and both commands write their files on a small
+case."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from hydromanip import DEFAULT_ACTUATORS, Circle, ConfigError, build_arm, load_actuators
+from hydromanip import analyse_circle, load_robot
+from hydromanip.cli import main
+from hydromanip.physics.measures import MEASURE_NAMES
+from hydromanip.studies.correlation import spearman
+from hydromanip.studies.reproduce import EQ24_VARIANTS, mpe_columns, reproduce
+from hydromanip.studies.study import (
+    StudySettings,
+    choice_ratio,
+    measure_stats,
+    sample_feasible,
+    spearman_ci,
+)
+from hydromanip.studies.summary import summarise
+
+#: The corner of the feasible region where optimize's energy optimum lies (tests/test_optimize):
+#: a box where most placements are feasible, so the small study below is quick.
+CORNER_BOX = ["0.62", "0.72", "-0.25", "-0.15", "-0.32", "-0.26"]
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+
+
+# --- statistics against scipy -------------------------------------------------------------
+
+
+def test_spearman_and_its_bootstrap_interval_equal_scipys():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=60)
+    y = 0.5 * x + rng.normal(size=60)
+    y[:5] = y[5]  # ties
+    assert spearman(x, y) == pytest.approx(scipy.stats.spearmanr(x, y).statistic, abs=1e-14)
+
+    def rho(a, b):  # scipy's own Spearman, one resample at a time
+        return scipy.stats.spearmanr(a, b).statistic
+
+    ref = scipy.stats.bootstrap(
+        (x, y),
+        rho,
+        n_resamples=999,
+        paired=True,
+        vectorized=False,
+        method="BCa",
+        rng=np.random.default_rng(7),
+    )
+    lo, hi = spearman_ci(x, y, seed=7, resamples=999)
+    # Same resample indices (same generator and seed), so the same interval up to rounding of
+    # the rank correlations (~1e-15 each).
+    assert lo == pytest.approx(ref.confidence_interval.low, abs=1e-12)
+    assert hi == pytest.approx(ref.confidence_interval.high, abs=1e-12)
+    assert lo < spearman(x, y) < hi
+
+
+def test_an_energy_monotone_in_one_measure_gives_rho_one_and_the_best_choice():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.1, 1.0, size=50)
+    other = rng.uniform(size=50)
+    stats = measure_stats(
+        {"mve_isotropy": x, "mpe_isotropy": -x, "mve_condition": other},
+        np.exp(3 * x),
+        seed=1,
+        resamples=199,
+    )
+    up, down = stats["mve_isotropy"], stats["mpe_isotropy"]
+    assert up["spearman"] == pytest.approx(1.0, abs=1e-14)
+    assert down["spearman"] == pytest.approx(-1.0, abs=1e-14)
+    # Every resample is monotone too: the interval is the point.
+    assert up["ci95"] == pytest.approx([1.0, 1.0], abs=1e-14)
+    # The measure's choice is the least energy: its smallest value (rho > 0) / largest (< 0).
+    assert (up["direction"], up["choice_ratio"]) == ("min", 1.0)
+    assert (down["direction"], down["choice_ratio"]) == ("max", 1.0)
+    # Table 2 says isotropy up = power up: minimise -x, i.e. the most energy.
+    assert down["choice_ratio_table2"] == pytest.approx(np.exp(3 * x).max() / np.exp(3 * x).min())
+    assert abs(stats["mve_condition"]["spearman"]) < 0.5
+
+
+def test_choice_ratio_skips_infinite_values_and_needs_a_direction():
+    e = np.array([3.0, 2.0, 1.0])
+    assert choice_ratio(np.array([np.inf, 0.0, 5.0]), e, "min") == 2.0
+    assert choice_ratio(np.array([np.inf, 0.0, 5.0]), e, None) is None
+
+
+# --- the sample is uniform over the feasible region --------------------------------------
+
+
+class _Region:
+    """An evaluator stand-in whose feasible region is a known set: a band between two circles
+    inside the box [0, 1] x [0, 2], a shape whose marginals are far from the box's."""
+
+    dim = 2
+
+    def bounds(self):
+        return [(0.0, 1.0), (0.0, 2.0)]
+
+    @staticmethod
+    def inside(p):
+        r = np.hypot(p[..., 0] - 0.2, p[..., 1] - 0.6)
+        return (r > 0.35) & (r < 0.7)
+
+    def evaluate(self, pts, stage):
+        ok = self.inside(np.asarray(pts))
+        return [SimpleNamespace(feasible=bool(f), reachable=True, p=p) for f, p in zip(ok, pts)]
+
+
+def test_accepted_placements_are_uniform_over_the_feasible_region():
+    n = 1500
+    accepted, drawn, _ = sample_feasible(_Region(), n, seed=5, max_draws=1 << 14)
+    pts = np.array([c.p for c in accepted])
+    assert len(pts) == n and _Region.inside(pts).all()
+    # Oracle: the marginal distributions of the region, from a fine grid (2000 x 4000 cells of
+    # 5e-4 m: the grid's CDF error is ~1e-3, far below the threshold).
+    gx, gy = np.meshgrid(
+        (np.arange(2000) + 0.5) / 2000, (np.arange(4000) + 0.5) / 2000, indexing="ij"
+    )
+    mask = _Region.inside(np.stack([gx, gy], axis=-1))
+    for k, grid in enumerate((gx, gy)):
+        values = np.sort(grid[mask])
+
+        def cdf(t, values=values):
+            return np.searchsorted(values, t, side="right") / values.size
+
+        d = scipy.stats.kstest(pts[:, k], cdf).statistic
+        # Kolmogorov's threshold at the 0.1 % level for iid draws, 1.95 / sqrt(n) = 0.050:
+        # a scrambled Sobol sequence is more even than iid draws, so its D is smaller still; a
+        # sampler that kept, e.g., only the first half of the box (D ~ 0.3) fails by far.
+        assert d < 1.95 / np.sqrt(n), (k, d)
+    # The acceptance rate is the region's share of the box (binomial sd ~ 0.005).
+    assert n / drawn == pytest.approx(mask.mean(), abs=0.02)
+
+
+def test_the_sample_is_the_first_feasible_points_of_the_sequence():
+    a, drawn_a, _ = sample_feasible(_Region(), 10, seed=5, max_draws=1000)
+    b, drawn_b, _ = sample_feasible(_Region(), 20, seed=5, max_draws=1000)
+    assert [tuple(c.p) for c in a] == [tuple(c.p) for c in b[:10]]
+
+
+def test_too_few_feasible_placements_is_one_error():
+    with pytest.raises(Exception, match="feasible placements in 64 draws"):
+        sample_feasible(_Region(), 1000, seed=0, max_draws=64)
+
+
+def test_unknown_drive_is_a_config_error():
+    with pytest.raises(ConfigError, match="is not one of: constant_pressure"):
+        StudySettings(drives=("electric",))
+
+
+# --- reproduce ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def default_run(arm):
+    """The default circle, one lap at 100 Hz (the comparison holds for any circle)."""
+    result = analyse_circle(arm, Circle(laps=1, rate=100.0))
+    return result, summarise(result, {})
+
+
+def test_the_baseline_reading_is_run_circles_table(default_run):
+    result, summary = default_run
+    table = reproduce(result)
+    base = table["readings"][0]
+    assert base["reading"] == {
+        "power": "pump",
+        "power_pressure": "supply",
+        "map": "linear",
+        "axes": "singular",
+        "eq24": EQ24_VARIANTS[0].name,
+    }
+    rows = {r["measure"]: r for r in summary["analysis"]["correlations"]}
+    for name, m in base["measures"].items():
+        row = rows[f"mpe_{name}"]
+        assert m["sign"] == row["sign"] and m["paper_sign"] == row["paper_sign"]
+        assert m["cc_mean"] == row["cc_mean"] and m["spearman"] == row["spearman"]
+        assert m["cc_lag_s"] == row["cc_lag_s"]
+    assert len(table["readings"]) == 4 * 2 * 2 * 2 * len(EQ24_VARIANTS)
+
+
+def test_squared_semi_axes_square_the_ratios(default_run):
+    result, _ = default_run
+    lin, sq = mpe_columns(result, "linear", "singular"), mpe_columns(result, "linear", "squared")
+    # Eigenvalues of M M^T are sigma_i^2: isotropy and condition square, the volume
+    # c_3 prod sigma_i^2 = (c_3 prod sigma_i)^2 / c_3.
+    np.testing.assert_allclose(sq["mpe_isotropy"], lin["mpe_isotropy"] ** 2, rtol=1e-12)
+    np.testing.assert_allclose(sq["mpe_condition"], lin["mpe_condition"] ** 2, rtol=1e-12)
+    c3 = 4 / 3 * np.pi
+    np.testing.assert_allclose(sq["mpe_yoshikawa"], lin["mpe_yoshikawa"] ** 2 / c3, rtol=1e-12)
+
+
+# --- both commands on a small case --------------------------------------------------------
+
+
+def test_study_and_reproduce_commands_write_their_files(tmp_path, capsys):
+    out = tmp_path / "study"
+    argv = ["study", "--box", *CORNER_BOX, "--n", "8", "--search-rate", "25", "--workers", "1"]
+    assert main([*argv, "--resamples", "199", "--out", str(out), "--quiet"]) == 0
+    study = json.loads((out / "study.json").read_text())
+    d = study["drives"]["constant_pressure"]
+    assert d["n"] == 8 and d["draws"] >= 8
+    assert set(d["measures"]) == set(MEASURE_NAMES)
+    for r in d["measures"].values():
+        assert set(r) >= {"spearman", "ci95", "pearson", "choice_ratio"}
+        assert r["choice_ratio"] is None or r["choice_ratio"] >= 1.0
+    assert d["best"]["energy_per_lap_J"] == d["energy_per_lap_J"]["min"]
+    assert (out / "figures" / "energy_vs_measures_constant_pressure.png").stat().st_size > 0
+    assert len((out / "placements.csv").read_text().splitlines()) == 9
+
+    rep = tmp_path / "rep"
+    assert main(["reproduce", "--laps", "1", "--rate", "100", "--out", str(rep)]) == 0
+    printed = capsys.readouterr().out
+    assert "readings reproduce the paper" in printed
+    table = json.loads((rep / "reproduce.json").read_text())
+    assert table["paper"]["mean_cc"] == 0.882 and len(table["readings"]) == 160
+
+
+def test_unknown_drive_exits_2_with_one_line(tmp_path, capsys):
+    assert main(["study", "--drives", "electric", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "is not one of" in err and "--drives" in err
