@@ -13,8 +13,15 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from hydromanip import DEFAULT_ACTUATORS, Circle, ConfigError, build_arm, load_actuators
-from hydromanip import analyse_circle, load_robot
+from hydromanip import (
+    DEFAULT_ACTUATORS,
+    Circle,
+    ConfigError,
+    analyse_circle,
+    build_arm,
+    load_actuators,
+    load_robot,
+)
 from hydromanip.cli import main
 from hydromanip.physics.measures import MEASURE_NAMES
 from hydromanip.studies.correlation import spearman
@@ -116,7 +123,10 @@ class _Region:
 
     def evaluate(self, pts, stage):
         ok = self.inside(np.asarray(pts))
-        return [SimpleNamespace(feasible=bool(f), reachable=True, p=p) for f, p in zip(ok, pts)]
+        return [
+            SimpleNamespace(feasible=bool(f), reachable=True, p=p)
+            for f, p in zip(ok, pts, strict=True)
+        ]
 
 
 def test_accepted_placements_are_uniform_over_the_feasible_region():
@@ -146,8 +156,8 @@ def test_accepted_placements_are_uniform_over_the_feasible_region():
 
 
 def test_the_sample_is_the_first_feasible_points_of_the_sequence():
-    a, drawn_a, _ = sample_feasible(_Region(), 10, seed=5, max_draws=1000)
-    b, drawn_b, _ = sample_feasible(_Region(), 20, seed=5, max_draws=1000)
+    a, _, _ = sample_feasible(_Region(), 10, seed=5, max_draws=1000)
+    b, _, _ = sample_feasible(_Region(), 20, seed=5, max_draws=1000)
     assert [tuple(c.p) for c in a] == [tuple(c.p) for c in b[:10]]
 
 
