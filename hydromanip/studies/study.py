@@ -123,7 +123,8 @@ class DriveSample:
     Attributes:
         drive: Drive name.
         candidates: The ``n`` accepted (feasible) placements.
-        draws: Sobol points evaluated to find them.
+        draws: Sobol points evaluated to find them (whole batches of :data:`BATCH`, so
+            ``n / draws`` slightly understates the feasible share).
         reachable: How many of those the arm could follow.
         energy: Energy per lap from the source [J], (n,).
         measures: Lap mean of each measure, (n,) each (inf where a sample is singular).
