@@ -1,5 +1,5 @@
-"""The command line: ``hydromanip run|view|urdf|map|optimize|compare`` (``scripts/run_circle.py`` is
-``run``)."""
+"""The command line: ``hydromanip run|view|urdf|map|optimize|compare|study|reproduce``
+(``scripts/run_circle.py`` is ``run``)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ import warnings
 from hydromanip.cli import compare as compare_cmd
 from hydromanip.cli import map as map_cmd
 from hydromanip.cli import optimize as optimize_cmd
+from hydromanip.cli import reproduce as reproduce_cmd
 from hydromanip.cli import run as run_cmd
+from hydromanip.cli import study as study_cmd
 from hydromanip.cli import urdf as urdf_cmd
 from hydromanip.cli import view as view_cmd
 from hydromanip.cli.common import option_hint
@@ -53,6 +55,13 @@ def build_parser() -> argparse.ArgumentParser:
             "where to put the circle: the placement of least pump energy per lap",
         ),
         ("compare", compare_cmd, compare_cmd.compare, "the same task under several drives"),
+        ("study", study_cmd, study_cmd.study, "does a measure predict energy? a designed sample"),
+        (
+            "reproduce",
+            reproduce_cmd,
+            reproduce_cmd.reproduce,
+            "the paper's claims under each reading of what it leaves open",
+        ),
     )
     for name, module, func, text in commands:
         p = sub.add_parser(name, help=text)

@@ -269,9 +269,10 @@ def normalised_margins(arm: Arm, report: dict) -> np.ndarray:
     return np.array(out)
 
 
-def pump_energy_per_lap(result) -> float:
-    """Pump energy per lap [J] of a run, exactly as ``summarise`` computes it."""
-    return per_lap(result.hyd.P_pump.sum(axis=1), result)
+def supply_energy_per_lap(result) -> float:
+    """Energy per lap drawn from the drive's source [J] (the pump's p_s Q for the paper's
+    constant-pressure circuit; docs/physics.md §14 for the others)."""
+    return per_lap(result.hyd.P_supply.sum(axis=1), result)
 
 
 def lap_means(result) -> dict[str, float]:
@@ -443,7 +444,7 @@ def _candidate(
         usable=bool(result.feasibility["feasible"]) and violation == 0.0,
         min_margin=float(m.min()),
         violation=violation,
-        energy=pump_energy_per_lap(result),
+        energy=supply_energy_per_lap(result),
         measures=lap_means(result),
         margins=tuple(m.tolist()),
     )
@@ -748,7 +749,7 @@ def optimize_placement(
             finals[c.index] = Final(
                 candidate=c,
                 circle=circle,
-                energy=float(summary["energy_per_lap_J"]["pump"]),
+                energy=float(summary["energy_per_lap_J"]["supply"]),
                 feasible=bool(summary["feasibility"]["feasible"]),
                 min_margin=float(m.min()),
                 measures=lap_means(result),
