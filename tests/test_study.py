@@ -167,8 +167,8 @@ def test_too_few_feasible_placements_is_one_error():
 
 
 def test_unknown_drive_is_a_config_error():
-    with pytest.raises(ConfigError, match="is not one of: constant_pressure"):
-        StudySettings(drives=("electric",))
+    with pytest.raises(ConfigError, match="'diesel' is not one of: constant_pressure, load_sens"):
+        StudySettings(drives=("diesel",))
 
 
 # --- reproduce ----------------------------------------------------------------------------

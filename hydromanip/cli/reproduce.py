@@ -6,16 +6,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hydromanip.cli.common import add_arm_options, add_circle_options
+from hydromanip.cli.common import add_arm_options, add_circle_options, add_path_options
 
 DEFAULT_REPRODUCE_OUT = Path("results/reproduce")
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
-    """Options of ``reproduce``: the arm and the circle as for ``run`` (the power signal, P_p
-    and the rest are the readings tried, not options)."""
+    """Options of ``reproduce``: the arm and the circle (or another path) as for ``run`` (the
+    power signal, P_p and the rest are the readings tried, not options)."""
     add_arm_options(p)
     add_circle_options(p)
+    add_path_options(p)
     p.add_argument(
         "--payload", type=float, default=0.0, help="point mass at the end effector [kg] (default 0)"
     )
