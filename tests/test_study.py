@@ -239,6 +239,6 @@ def test_study_and_reproduce_commands_write_their_files(tmp_path, capsys):
 
 
 def test_unknown_drive_exits_2_with_one_line(tmp_path, capsys):
-    assert main(["study", "--drives", "electric", "--out", str(tmp_path / "s")]) == 2
+    assert main(["study", "--drives", "diesel", "--out", str(tmp_path / "s")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "is not one of" in err and "--drives" in err
