@@ -35,12 +35,10 @@ TABLE2 = [
         "paper_sign": s,
         "found_sign_linear": -s,
         "found_sign_nonlinear": s,
-        "spearman_linear": -0.4 * s,
-        "spearman_nonlinear": 0.7 * s,
     }
     for m, s in zip(MEASURES, (1, -1, 1, -1), strict=True)
 ]
-TABLE2[3] = {**TABLE2[3], "spearman_linear": None, "found_sign_linear": None}
+TABLE2[3] = {**TABLE2[3], "found_sign_linear": None}
 
 
 def make_ts(n_joints: int = 3, seed: int = 0) -> dict[str, np.ndarray]:

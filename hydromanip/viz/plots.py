@@ -70,6 +70,13 @@ _TOTAL = {"color": "k", "lw": 2.0}
 _DPI = 110
 _WIDTH = 11.0  # inches
 _ROW_HEIGHT = 2.4  # inches per row of panels
+_CAPTION_HEIGHT = 0.5  # inches of a caption of up to two lines under the panels
+#: The caption of the pressure figure: why the pressures step where a cylinder reverses.
+PRESSURE_CAPTION = (
+    "The pressures step where a cylinder reverses (v changes sign): the hydraulics are "
+    "quasistatic, so the valve law switches\nbranch there (extension P->A, B->T; retraction "
+    "P->B, A->T; docs/physics.md §6.2-6.3) and both chamber pressures jump to the other branch."
+)
 
 
 def normalise_by_max(y: Iterable[float], *, absolute: bool = False) -> np.ndarray:
@@ -186,30 +193,44 @@ def _shade_infeasible(ax: Axes, t: np.ndarray, feasible: np.ndarray) -> None:
         )
 
 
-def _new_figure(nrows: int, title: str) -> Figure:
-    """Return an empty figure on an Agg canvas, sized for ``nrows`` rows of panels."""
+def _new_figure(nrows: int, title: str, bottom: float = 0.5, caption: str = "") -> Figure:
+    """Return an empty figure on an Agg canvas, sized for ``nrows`` rows of panels.
+
+    ``bottom`` is the margin below the panels [in]; a ``caption`` (up to two lines, small) is set
+    in a margin of its own under it.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    height = 1.0 + _ROW_HEIGHT * nrows
+    extra = _CAPTION_HEIGHT if caption else 0.0
+    height = 1.0 + _ROW_HEIGHT * nrows + extra + bottom - 0.5
     fig = Figure(figsize=(_WIDTH, height), dpi=_DPI)
     # Fixed margins (the right one holds the legends): a constrained layout costs more than
     # drawing the whole figure, and these panels all have the same shape.
     fig.subplots_adjust(
-        left=0.08, right=0.80, top=1 - 0.85 / height, bottom=0.5 / height, hspace=0.75, wspace=0.5
+        left=0.08,
+        right=0.80,
+        top=1 - 0.85 / height,
+        bottom=(bottom + extra) / height,
+        hspace=0.75,
+        wspace=0.5,
     )
     FigureCanvasAgg(fig)
     fig.suptitle(title, fontweight="bold")
+    if caption:
+        fig.text(0.5, 0.12 / height, caption, ha="center", va="bottom", fontsize="small")
     return fig
 
 
-def _grid_figure(cols: _Columns, grid: list[list[_Panel | None]], title: str) -> Figure | None:
+def _grid_figure(
+    cols: _Columns, grid: list[list[_Panel | None]], title: str, caption: str = ""
+) -> Figure | None:
     """Lay panels out in a grid, dropping empty rows and columns; None if all empty."""
     rows = [row for row in grid if any(row)]
     keep = [j for j in range(max((len(r) for r in rows), default=0)) if any(r[j] for r in rows)]
     if not keep:
         return None
-    fig = _new_figure(len(rows), title)
+    fig = _new_figure(len(rows), title, caption=caption)
     axes = fig.subplots(len(rows), len(keep), squeeze=False)
     for i, row in enumerate(rows):
         for k, j in enumerate(keep):
@@ -294,7 +315,10 @@ def _fig_forces_pressures(cols: _Columns, table2: Sequence[Mapping] | None) -> F
         ]
         for i in range(1, cols.count("F", "pA", "pB") + 1)
     ]
-    return _grid_figure(cols, grid, "Cylinder forces and pressures (cf. paper Figs. 8 and 9)")
+    caption = PRESSURE_CAPTION if any(row[1] is not None for row in grid) else ""
+    return _grid_figure(
+        cols, grid, "Cylinder forces and pressures (cf. paper Figs. 8 and 9)", caption
+    )
 
 
 def _fig_power(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
@@ -305,7 +329,7 @@ def _fig_power(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | Non
     total_pump = ("P_pump (total)", cols.get("P_pump", 1e-3), _TOTAL)
     totals = [
         ("P_mech (mechanical)", cols.get("P_mech", 1e-3), {"color": "tab:blue"}),
-        ("P_hyd (hydraulic, at the inlets)", cols.get("P_hyd", 1e-3), {"color": "tab:orange"}),
+        ("P_hyd (hydraulic,\nat the inlets)", cols.get("P_hyd", 1e-3), {"color": "tab:orange"}),
         total_pump,
     ]
     grid = [
@@ -370,29 +394,47 @@ def _fig_power_determinants(cols: _Columns, table2: Sequence[Mapping] | None) ->
 
 
 def _fig_correlation(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure | None:
-    """Spearman coefficient of each MPE measure vs pump power, with Table 2's sign."""
+    """Spearman coefficient of each MPE measure vs pump power, with Table 2's sign.
+
+    The coefficients are those the run's summary prints and stores
+    (:func:`hydromanip.studies.correlation.spearman` of the same columns, finite pairs only).
+    """
+    from hydromanip.studies.correlation import spearman
+
     if not table2:
         return None
-
-    def num(value: Any) -> float:
-        return math.nan if value is None else float(value)
 
     def sign(value: Any) -> str:
         return "n/a" if value is None else {1: "+", -1: "−", 0: "0"}.get(int(value), str(value))
 
+    power = cols.get("P_pump")
     x = np.arange(len(table2))
     width = 0.38
-    fig = _new_figure(2, "MPE measures vs total pump power: data and the paper's Table 2")
+    fig = _new_figure(
+        2, "MPE measures vs total pump power: data and the paper's Table 2", bottom=1.1
+    )
     ax = fig.add_subplot()
-    for offset, key, label, color in (
-        (-width / 2, "linear", "MPE (linear power map)", "tab:green"),
-        (width / 2, "nonlinear", "MPE nonlinear", "tab:red"),
+    for offset, prefix, label, color in (
+        (-width / 2, "mpe", "MPE (linear power map)", "tab:green"),
+        (width / 2, "mpe_nl", "MPE nonlinear", "tab:red"),
     ):
-        rho = np.array([num(row.get(f"spearman_{key}")) for row in table2])
+        rho = np.array(
+            [_spearman(cols, f"{prefix}_{row.get('measure')}", power, spearman) for row in table2]
+        )
         ax.bar(x + offset, np.nan_to_num(rho), width, label=label, color=color)
-        for xi in x[np.isnan(rho)]:
-            ax.text(xi + offset, 0.02, "n/a", ha="center", va="bottom", fontsize="small")
-    paper = [num(row.get("paper_sign")) for row in table2]
+        for xi, r in zip(x, rho, strict=True):
+            text = "n/a" if np.isnan(r) else f"{r:+.3f}"
+            ax.text(
+                xi + offset,
+                max(0.0, r) + 0.02 if not np.isnan(r) else 0.02,
+                text,
+                ha="center",
+                va="bottom",
+                fontsize="small",
+            )
+    paper = [
+        math.nan if row.get("paper_sign") is None else float(row["paper_sign"]) for row in table2
+    ]
     ax.plot(x, paper, "kD", ms=9, label="paper Table 2 sign (±1)")
     ax.axhline(0.0, color="k", lw=0.8)
     labels = [
@@ -408,8 +450,15 @@ def _fig_correlation(cols: _Columns, table2: Sequence[Mapping] | None) -> Figure
         title="Spearman rank correlation of each measure with total pump power",
     )
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return fig
+
+
+def _spearman(cols: _Columns, name: str, power: np.ndarray | None, spearman) -> float:
+    """Spearman's rho of column ``name`` with ``power``; NaN where either is missing or flat."""
+    y = cols.get(name)
+    rho = None if y is None or power is None else spearman(y, power)
+    return math.nan if rho is None else rho
 
 
 _BUILDERS: dict[str, Callable[[_Columns, Sequence[Mapping] | None], Figure | None]] = dict(
@@ -483,10 +532,11 @@ def write_figures(
             the columns present; missing columns skip the lines and panels
             they feed.
         out_dir: Directory to write into; created if missing.
-        table2: Rows with keys ``"measure"``, ``"paper_sign"`` (+1/-1),
-            ``"found_sign_linear"``, ``"found_sign_nonlinear"``,
-            ``"spearman_linear"`` and ``"spearman_nonlinear"`` (values may be
-            None).
+        table2: The rows of the summary's ``analysis["table2"]``: keys ``"measure"``,
+            ``"paper_sign"`` (+1/-1), ``"found_sign_linear"`` and ``"found_sign_nonlinear"``
+            (values may be None). The bars are the Spearman coefficients of the columns
+            ``mpe_<measure>`` and ``mpe_nl_<measure>`` with ``P_pump`` of ``ts``, computed as
+            the summary computes them.
         executor: Draw the figures there, each from ``ts``, ``table2`` and ``out_dir`` passed
             to it (see :func:`draw_all`); None: in this process. Either way every figure
             is written, or the call has stopped drawing, when it returns or raises.
