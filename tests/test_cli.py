@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from hydromanip.cli import run_circle_main
-from hydromanip.io.output import read_timeseries
+from hydromanip.io.timeseries import read_timeseries
 
 REPO = Path(__file__).resolve().parent.parent
 A_A, A_B = 3.167e-3, 2.6603e-3  # cap and annulus areas [m^2], paper Table 4

@@ -40,7 +40,7 @@ from hydromanip.errors import (
     XacroError,
     XacroTimeoutError,
 )
-from hydromanip.io.output import read_timeseries
+from hydromanip.io.timeseries import read_timeseries
 from hydromanip.model.actuators import load_actuators, parse_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, DEFAULT_ROBOT, Robot, frame_id, load_robot

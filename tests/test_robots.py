@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hydromanip.cli import main
-from hydromanip.io.output import read_timeseries
+from hydromanip.io.timeseries import read_timeseries
 from hydromanip.viz.scene import SceneData
 
 # (robot, extra options): a 6-DOF arm with a redundant position task, a 7-DOF arm with a

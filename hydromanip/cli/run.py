@@ -33,6 +33,13 @@ def add_options(p: argparse.ArgumentParser) -> None:
     add_viewer_options(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="file format of the timeseries: timeseries.csv (default) or timeseries.parquet "
+        '(columnar, for pandas or polars; needs pyarrow: pip install "hydromanip[parquet]")',
+    )
+    p.add_argument(
         "--strict",
         action="store_true",
         help="make a violated joint limit, stroke or pressure bound an error (exit 2, nothing "
@@ -82,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
     ellipsoids.html); see README.md."""
     from hydromanip.cli._process import figure_pool
-    from hydromanip.io.output import check_writable, result_set, write_json, write_timeseries
+    from hydromanip.io.output import check_writable, result_set, write_json
+    from hydromanip.io.timeseries import timeseries_name, write_timeseries
     from hydromanip.viz import plots
 
     check_writable(args.out)  # fail before the long computation, creating nothing
@@ -95,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
             built = []
 
             def write_the_rest() -> None:  # while the figure processes draw
-                write_timeseries(stage / "timeseries.csv", columns)
+                name = timeseries_name(args.format)
+                write_timeseries(stage / name, columns, args.format)
                 write_json(stage / "summary.json", summary)
                 built.append(scene(args, stage, result))
 

@@ -243,30 +243,6 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     return Path(path)
 
 
-def write_timeseries(path: str | os.PathLike, columns: dict) -> Path:
-    """Write columns (name -> (N,) array) as CSV with a header row, full float precision."""
-    import numpy as np
-
-    names = list(columns)
-    data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
-    with atomic_path(path) as tmp:
-        np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-    return Path(path)
-
-
-def read_timeseries(path: str | os.PathLike) -> dict:
-    """Read a CSV written by :func:`write_timeseries` back into name -> array."""
-    import numpy as np
-
-    path = Path(path)
-    try:
-        header = path.read_text().split("\n", 1)[0].split(",")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise OutputError(f"cannot read {path}: {exc}; rerun the analysis") from exc
-    return {name: data[:, i] for i, name in enumerate(header)}
-
-
 def write_json(path: str | os.PathLike, obj: object) -> Path:
     """Write ``obj`` as indented JSON (no NaN allowed) atomically."""
     return write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")

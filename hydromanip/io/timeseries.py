@@ -1,0 +1,101 @@
+"""The run's timeseries file: one row per sample, one column per quantity, SI units.
+
+Two formats, both exact (every float read back is the float written):
+
+- ``csv`` (``timeseries.csv``): a header row of the column names, then the values, each the
+  shortest decimal that reads back as the same float (as Python's ``repr``; ``inf``, ``-inf``
+  and ``nan`` as those words). With pyarrow installed the whole table is formatted in compiled
+  code, about 10-20 us per row of ~75 columns; without it ``numpy.savetxt`` writes 17
+  significant digits, row by row (~50 us per row).
+- ``parquet`` (``timeseries.parquet``, needs pyarrow: ``pip install "hydromanip[parquet]"``):
+  columnar and compressed, for pandas (``pandas.read_parquet``) or polars.
+
+Both are written atomically (:func:`hydromanip.io.output.atomic_path`).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from hydromanip.errors import OutputError
+from hydromanip.io.output import atomic_path
+
+__all__ = ["FORMATS", "read_timeseries", "timeseries_name", "write_timeseries"]
+
+#: The formats of :func:`write_timeseries`.
+FORMATS = ("csv", "parquet")
+
+
+def timeseries_name(fmt: str = "csv") -> str:
+    """The file name of the timeseries in a run's output directory for format ``fmt``."""
+    return f"timeseries.{fmt}"
+
+
+def _has_pyarrow() -> bool:
+    return importlib.util.find_spec("pyarrow") is not None
+
+
+def _table(names: list[str], columns: Mapping[str, object]):
+    import pyarrow as pa
+
+    return pa.table({k: np.asarray(columns[k], dtype=float) for k in names})
+
+
+def write_timeseries(path: str | os.PathLike, columns: Mapping, fmt: str = "csv") -> Path:
+    """Write columns (name -> (N,) array of numbers) to ``path`` in format ``fmt``.
+
+    Args:
+        path: The file to write (replaced atomically).
+        columns: Column name -> values, one per sample; written as float64.
+        fmt: ``"csv"`` (a header row, then shortest round-trip decimals) or ``"parquet"``.
+
+    Raises:
+        OutputError: ``fmt`` is unknown, or is ``"parquet"`` without pyarrow installed, or the
+            file cannot be written.
+    """
+    if fmt not in FORMATS:
+        raise OutputError(f"unknown timeseries format {fmt!r}; choose one of: csv, parquet")
+    if fmt == "parquet" and not _has_pyarrow():
+        raise OutputError(
+            "writing the timeseries as parquet needs pyarrow; "
+            'pip install "hydromanip[parquet]" or write the CSV'
+        )
+    names = [str(k) for k in columns]
+    with atomic_path(path) as tmp:
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            pq.write_table(_table(names, columns), tmp)
+        elif _has_pyarrow():
+            import pyarrow.csv as pcsv
+
+            with open(tmp, "wb") as fh:
+                fh.write((",".join(names) + "\n").encode())
+                options = pcsv.WriteOptions(include_header=False, quoting_style="none")
+                pcsv.write_csv(_table(names, columns), fh, options)
+        else:
+            data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
+            np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    return Path(path)
+
+
+def read_timeseries(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read a file written by :func:`write_timeseries` (CSV, or parquet by its suffix) back
+    into name -> float64 array."""
+    path = Path(path)
+    try:
+        if path.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            table = pq.read_table(path)
+            return {name: table.column(name).to_numpy() for name in table.column_names}
+        header = path.read_text().split("\n", 1)[0].split(",")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError, ImportError) as exc:
+        raise OutputError(f"cannot read {path}: {exc}; rerun the analysis") from exc
+    return {name: data[:, i] for i, name in enumerate(header)}

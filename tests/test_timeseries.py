@@ -1,0 +1,115 @@
+"""The timeseries file: every float read back is the float written (CSV and parquet)."""
+
+from __future__ import annotations
+
+import math
+import struct
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from hydromanip.errors import OutputError
+from hydromanip.io.timeseries import read_timeseries, timeseries_name, write_timeseries
+
+SPECIAL = [
+    0.0,
+    -0.0,
+    1.0,
+    -1.0,
+    0.1,
+    1 / 3,
+    5e-324,
+    2.2250738585072014e-308,
+    1.7976931348623157e308,
+]
+SPECIAL += [math.inf, -math.inf, math.nan, 1e16, 123456789012345680.0, 2.0**53 + 2, 4000.0]
+
+
+def _columns(n: int = 2000, seed: int = 0) -> dict[str, np.ndarray]:
+    """Seeded floats over the whole range (random bit patterns included), and edge cases."""
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2**64, size=n, dtype=np.uint64).view(np.float64)
+    cols = {
+        "t": np.arange(n) / 500.0,
+        "bits": bits,  # every exponent, subnormals, inf and NaN patterns
+        "wide": rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n),
+        "feasible": (rng.random(n) > 0.5).astype(float),
+    }
+    cols["special"] = np.resize(np.array(SPECIAL), n)
+    return cols
+
+
+def _same(a: float, b: float) -> bool:
+    """The same float64, bit for bit (NaN equal to NaN, -0.0 not to 0.0)."""
+    return (math.isnan(a) and math.isnan(b)) or struct.pack("<d", a) == struct.pack("<d", b)
+
+
+def _digits(text: str) -> int:
+    """Significant digits of a decimal ("-1.250e-05" -> 3; "4000.0" -> 1)."""
+    mantissa = text.lower().split("e")[0].lstrip("-+").replace(".", "")
+    return max(1, len(mantissa.strip("0")))
+
+
+def test_csv_fields_read_back_as_the_very_floats_written(tmp_path):
+    cols = _columns()
+    path = write_timeseries(tmp_path / "timeseries.csv", cols)
+    header, *rows = path.read_text().splitlines()
+    assert header.split(",") == list(cols)
+    assert len(rows) == len(cols["t"])
+    for i, line in enumerate(rows):
+        for name, text in zip(cols, line.split(","), strict=True):
+            x = float(cols[name][i])
+            # the oracle: Python's own parsing, and repr as the shortest exact decimal
+            assert _same(float(text), x), (name, i, text, repr(x))
+            assert _same(float(text), float(repr(x)))
+            if math.isfinite(x):  # the shortest decimal, as repr: no more digits than it
+                assert _digits(text) <= _digits(repr(x)), (text, repr(x))
+    back = read_timeseries(path)
+    for name, values in cols.items():
+        assert all(map(_same, back[name].tolist(), values.tolist())), name
+
+
+def test_without_pyarrow_the_csv_is_exact_too(tmp_path):
+    """numpy's 17 significant digits: another writer, the same floats."""
+    script = textwrap.dedent(
+        f"""
+        import sys
+        sys.modules["pyarrow"] = None  # as if not installed
+        import numpy as np
+        sys.path.insert(0, {str(tmp_path)!r})
+        from hydromanip.io.timeseries import write_timeseries, read_timeseries
+        cols = np.load({str(tmp_path / "cols.npz")!r})
+        write_timeseries({str(tmp_path / "plain.csv")!r}, dict(cols))
+        try:
+            write_timeseries({str(tmp_path / "x.parquet")!r}, dict(cols), "parquet")
+        except Exception as exc:
+            print(type(exc).__name__, exc)
+        """
+    )
+    cols = _columns(300, seed=1)
+    np.savez(tmp_path / "cols.npz", **cols)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert out.stdout.startswith("OutputError writing the timeseries as parquet needs pyarrow")
+    back = read_timeseries(tmp_path / "plain.csv")
+    for name, values in cols.items():
+        assert all(map(_same, back[name].tolist(), values.tolist())), name
+
+
+def test_parquet_reads_back_the_same_columns(tmp_path):
+    pytest.importorskip("pyarrow")
+    cols = _columns()
+    path = write_timeseries(tmp_path / timeseries_name("parquet"), cols, "parquet")
+    assert path.name == "timeseries.parquet"
+    back = read_timeseries(path)
+    assert list(back) == list(cols)
+    for name, values in cols.items():
+        assert all(map(_same, back[name].tolist(), values.tolist())), name
+
+
+def test_unknown_format_is_refused(tmp_path):
+    with pytest.raises(OutputError, match="unknown timeseries format 'xlsx'"):
+        write_timeseries(tmp_path / "t.xlsx", {"t": np.zeros(2)}, "xlsx")
+    assert not list(tmp_path.iterdir())
