@@ -17,8 +17,10 @@ import sys
 import textwrap
 import time
 import urllib.request
+import zlib
 from pathlib import Path
 
+import msgpack
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -497,7 +499,9 @@ def test_commands_are_what_meshcat_sends():
         sc.material(0xFFFFFF, kind="LineBasicMaterial"),
         kind="Line",
     )
-    assert umsgpack.packb(strip(mine)) == umsgpack.packb(strip(line.lower()))
+    assert umsgpack.packb(strip(mine), ext_handlers=AS_UMSGPACK) == umsgpack.packb(
+        strip(line.lower())
+    )
     cyl = strip(mg.Cylinder(0.5, 0.1).lower({}))
     assert strip(sc.cylinder(0.5, 0.1)) == cyl | {"radialSegments": 32}
     # Animation: meshcat keys position and quaternion per frame, as we do (plus our scale).
@@ -530,9 +534,21 @@ def test_commands_are_what_meshcat_sends():
 # ---------------------------------------------------------------------------------------------
 
 
+#: Our typed arrays (msgpack's ExtType) as Meshcat's own packer (umsgpack) writes them.
+AS_UMSGPACK = {msgpack.ExtType: lambda e: umsgpack.Ext(e.code, e.data)}
+
+
+def embedded_bytes(html: str) -> list[bytes]:
+    """The msgpack bytes of each command of a page, read as its script reads them."""
+    payload = re.search(r'var payload = "([A-Za-z0-9+/=]*)";', html).group(1)
+    pieces = json.loads(re.search(r"var pieces = (\[.*?\]);\n", html, re.S).group(1))
+    lists = json.loads(re.search(r"var commands = (\[.*?\]);\n", html, re.S).group(1))
+    data = zlib.decompress(base64.b64decode(payload))
+    return [b"".join(data[pieces[k][0] : sum(pieces[k])] for k in ks) for ks in lists]
+
+
 def embedded_commands(html: str) -> list[dict]:
-    m = re.search(r"var commands = (\[.*?\]);\n", html, re.S)
-    return [umsgpack.unpackb(base64.b64decode(s)) for s in json.loads(m.group(1))]
+    return [umsgpack.unpackb(b) for b in embedded_bytes(html)]
 
 
 def test_standalone_page_embeds_scene_and_animation(tmp_path, scene):
@@ -542,7 +558,9 @@ def test_standalone_page_embeds_scene_and_animation(tmp_path, scene):
     assert not re.search(r"<script[^>]+src=|<link[^>]+href=|<iframe", html)  # nothing to fetch
     cmds = embedded_commands(html)
     assert len(cmds) == len(scene.commands)
-    assert umsgpack.packb(cmds) == umsgpack.packb(scene.commands)  # the very same commands
+    # The very same commands, in the very bytes Meshcat's own packer writes
+    assert embedded_bytes(html) == [umsgpack.packb(c, ext_handlers=AS_UMSGPACK) for c in cmds]
+    assert umsgpack.packb(cmds) == umsgpack.packb(scene.commands, ext_handlers=AS_UMSGPACK)
     anim = animation_of(cmds)
     for name in ELLIPSOID_NAMES:
         assert {".position", ".quaternion", ".scale"} <= set(

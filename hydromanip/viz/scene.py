@@ -33,6 +33,7 @@ import json
 import math
 import uuid
 import warnings
+import zlib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -49,6 +50,9 @@ HTML_FILE = "ellipsoids.html"
 FORMAT_VERSION = 1
 #: Display rate of the animation [frames per s]; playback is real time.
 FPS = 30.0
+#: At most this many key frames (a minute at FPS): a longer run is keyed at a lower rate,
+#: evenly spread, and still plays in real time (the viewer interpolates between keys).
+MAX_FRAMES = 1800
 #: Root of the scene in Meshcat's tree.
 ROOT = "/meshcat/hydromanip"
 #: The automatic scale draws the median (over the run) largest semi-axis of each ellipsoid as
@@ -182,7 +186,11 @@ class SceneData:
         )
 
     def save(self, directory: str | Path) -> Path:
-        """Write ``directory/scene.npz`` atomically (no pickles) and return its path."""
+        """Write ``directory/scene.npz`` atomically (no pickles) and return its path.
+
+        Not compressed: zlib took half the scene's time on long runs (2.7 s at 10^5 samples)
+        to save 45 % of a file smaller than the timeseries.
+        """
         path = Path(directory) / SCENE_FILE
         arrays = {}
         for f in fields(self):
@@ -194,7 +202,7 @@ class SceneData:
             arrays[f.name] = np.asarray(value)
         arrays["format_version"] = np.asarray(FORMAT_VERSION)
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+            np.savez(fh, **arrays)
         return path
 
     @classmethod
@@ -346,10 +354,10 @@ def colmajor(T: np.ndarray) -> list[float]:
 
 def _ext(array: np.ndarray):
     """A typed array as msgpack extension (meshcat's ``pack_numpy_array``)."""
-    import umsgpack
+    import msgpack
 
     codes = {np.dtype(np.uint8): 0x12, np.dtype(np.uint32): 0x16, np.dtype(np.float32): 0x17}
-    return umsgpack.Ext(codes[array.dtype], array.tobytes())
+    return msgpack.ExtType(codes[array.dtype], array.tobytes())
 
 
 def _typed(array: np.ndarray, dtype) -> dict:
@@ -534,18 +542,17 @@ def quaternions(R: np.ndarray) -> np.ndarray:
 
 
 def rotation_y_to(u: np.ndarray) -> np.ndarray:
-    """Rotations (k, 3, 3) that take the y axis onto the unit vectors ``u`` (k, 3)."""
-    u = np.asarray(u, float)
-    y = np.array([0.0, 1.0, 0.0])
-    out = np.empty((len(u), 3, 3))
-    for k, uk in enumerate(u):
-        v = np.cross(y, uk)
-        c = float(y @ uk)
-        if c < -1 + 1e-12:
-            out[k] = np.diag([1.0, -1.0, -1.0])  # half turn about x
-            continue
-        vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-        out[k] = np.eye(3) + vx + vx @ vx / (1 + c)
+    """Rotations (k, 3, 3) that take the y axis onto the unit vectors ``u`` (k, 3): Rodrigues'
+    formula about y x u (a half turn about x where u = -y)."""
+    u = np.asarray(u, float).reshape(-1, 3)
+    v = np.cross([0.0, 1.0, 0.0], u)
+    c = u[:, 1]
+    vx = np.zeros((len(u), 3, 3))
+    vx[:, 0, 1], vx[:, 0, 2], vx[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    vx -= np.swapaxes(vx, 1, 2)
+    opposite = c < -1 + 1e-12
+    out = np.eye(3) + vx + vx @ vx / np.where(opposite, 1.0, 1 + c)[:, None, None]
+    out[opposite] = np.diag([1.0, -1.0, -1.0])
     return out
 
 
@@ -772,11 +779,14 @@ class Scene:
     duration: float
 
 
-def frame_indices(t: np.ndarray, fps: float = FPS) -> np.ndarray:
+def frame_indices(t: np.ndarray, fps: float = FPS, max_frames: int = MAX_FRAMES) -> np.ndarray:
     """Sample indices for a real-time animation at ``fps`` (the nearest sample to each frame
-    time, the last sample always included)."""
+    time, the last sample always included), at most ``max_frames`` of them: beyond
+    ``max_frames / fps`` seconds the frames are spread evenly over the run."""
     t = np.asarray(t, float) - t[0]
     frames = np.arange(0.0, t[-1] + 1e-9, 1.0 / fps)
+    if len(frames) >= max_frames:
+        frames = np.linspace(0.0, t[-1], max(2, max_frames - 1))
     idx = np.clip(np.searchsorted(t, frames), 0, len(t) - 1)
     prev = np.clip(idx - 1, 0, len(t) - 1)
     idx = np.where(np.abs(t[prev] - frames) <= np.abs(t[idx] - frames), prev, idx)
@@ -1075,10 +1085,11 @@ def viewer_script() -> Path:
 
 
 def pack(command: dict) -> bytes:
-    """A command as the msgpack bytes Meshcat's viewer decodes."""
-    import umsgpack
+    """A command as the msgpack bytes Meshcat's viewer decodes (the compiled ``msgpack``;
+    floats as float64, as Meshcat's own pure-Python packer writes them)."""
+    import msgpack
 
-    return umsgpack.packb(command)
+    return msgpack.packb(command)
 
 
 _PAGE = """<!DOCTYPE html>
@@ -1109,29 +1120,46 @@ body {{ margin: 0; }}
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 (function () {{
+  // The commands' msgpack bytes, as pieces of one zlib stream: a mesh used by several
+  // visuals is one piece, shared. Each command lists its pieces.
+  var payload = "{payload}";
+  var pieces = {pieces};
   var commands = {commands};
-  for (var i = 0; i < commands.length; i++) {{
-    var s = atob(commands[i]);
-    var b = new Uint8Array(s.length);
-    for (var j = 0; j < s.length; j++) {{ b[j] = s.charCodeAt(j); }}
-    viewer.handle_command_bytearray(b);
-  }}
-  // Show time t [s], paused (the scrubber and play button work from there): page.html#t=2.5
-  window.hydromanip_seek = function (t) {{
-    var a = viewer.animator;
-    a.play();
-    a.pause();
-    a.seek(t);
-    a.display_progress(t);
-    viewer.set_dirty();
-  }};
-  function seekFromUrl() {{
-    var m = /(?:^|[#&?])t=([0-9.eE+-]+)/.exec(location.hash + "&" + location.search.slice(1));
-    if (m) {{ window.hydromanip_seek(parseFloat(m[1])); }}
-  }}
-  seekFromUrl();
-  window.addEventListener("hashchange", seekFromUrl);
-  window.hydromanip_ready = true;
+  var s = atob(payload);
+  var packed = new Uint8Array(s.length);
+  for (var j = 0; j < s.length; j++) {{ packed[j] = s.charCodeAt(j); }}
+  var inflated = new Blob([packed]).stream().pipeThrough(new DecompressionStream("deflate"));
+  new Response(inflated).arrayBuffer().then(function (buffer) {{
+    var all = new Uint8Array(buffer);
+    for (var i = 0; i < commands.length; i++) {{
+      var size = 0;
+      for (var k = 0; k < commands[i].length; k++) {{ size += pieces[commands[i][k]][1]; }}
+      var b = new Uint8Array(size);
+      var at = 0;
+      for (var k = 0; k < commands[i].length; k++) {{
+        var p = pieces[commands[i][k]];
+        b.set(all.subarray(p[0], p[0] + p[1]), at);
+        at += p[1];
+      }}
+      viewer.handle_command_bytearray(b);
+    }}
+    // Show time t [s], paused (the scrubber and play button work from there): page.html#t=2.5
+    window.hydromanip_seek = function (t) {{
+      var a = viewer.animator;
+      a.play();
+      a.pause();
+      a.seek(t);
+      a.display_progress(t);
+      viewer.set_dirty();
+    }};
+    function seekFromUrl() {{
+      var m = /(?:^|[#&?])t=([0-9.eE+-]+)/.exec(location.hash + "&" + location.search.slice(1));
+      if (m) {{ window.hydromanip_seek(parseFloat(m[1])); }}
+    }}
+    seekFromUrl();
+    window.addEventListener("hashchange", seekFromUrl);
+    window.hydromanip_ready = true;
+  }});
 }})();
 </script>
 </body>
@@ -1147,9 +1175,13 @@ def static_html(commands: list[dict], legend: tuple[str, ...] = ()) -> str:
     """A standalone page: Meshcat's viewer with ``commands`` embedded and an HTML legend.
 
     Commands run in order when the page loads (no server, no network); ``#t=SECONDS`` in the
-    address shows that time of the animation, paused.
+    address shows that time of the animation, paused. Their msgpack bytes are embedded as
+    pieces of one zlib stream (base64), inflated by the browser (``DecompressionStream``); a
+    mesh file that several visuals use is one piece, embedded once (:func:`page_pieces`).
     """
-    encoded = [base64.b64encode(pack(c)).decode("ascii") for c in commands]
+    pieces, lists = page_pieces(commands)
+    offsets = np.concatenate(([0], np.cumsum([len(p) for p in pieces])[:-1])).astype(int)
+    payload = base64.b64encode(zlib.compress(b"".join(pieces), _ZLIB_LEVEL)).decode("ascii")
     rows = []
     for k, line in enumerate(legend):
         name = line.split(" ", 1)[0]
@@ -1164,8 +1196,62 @@ def static_html(commands: list[dict], legend: tuple[str, ...] = ()) -> str:
         title=_escape(legend[0] if legend else "hydromanip"),
         legend="<br>\n".join(rows),
         script=viewer_script().read_text(),
-        commands=json.dumps(encoded, separators=(",\n", ":")),
+        payload=payload,
+        pieces=json.dumps([[int(o), len(p)] for o, p in zip(offsets, pieces, strict=True)]),
+        commands=json.dumps(lists, separators=(",", ":")),
     )
+
+
+#: zlib level of the page's payload: 6 (zlib's default) packs a mesh's text 4-5x in ~0.1 s/MB.
+_ZLIB_LEVEL = 6
+
+
+def page_pieces(commands: list[dict]) -> tuple[list[bytes], list[list[int]]]:
+    """The msgpack bytes of ``commands`` as unique pieces, and per command the indices of the
+    pieces whose concatenation is its :func:`pack` bytes.
+
+    The data of each mesh file (``_meshfile_geometry``) is a piece of its own, shared by every
+    command that embeds the same file; the rest of a command is one piece before each mesh and
+    one after the last. (msgpack writes a map's values one after the other, so a value's bytes
+    can be packed apart and spliced in.)
+    """
+    pieces: list[bytes] = []
+    index: dict[bytes, int] = {}
+
+    def piece(b: bytes) -> int:
+        if b not in index:
+            index[b] = len(pieces)
+            pieces.append(b)
+        return index[b]
+
+    lists = []
+    for command in commands:
+        meshes: list[bytes] = []
+        marked = _mark_meshes(command, meshes)
+        packed = pack(marked)
+        parts = []
+        for k, mesh in enumerate(meshes):
+            head, packed = packed.split(pack(_marker(k)), 1)
+            parts += [piece(head), piece(mesh)]
+        lists.append([*parts, piece(packed)])
+    return pieces, lists
+
+
+def _marker(k: int) -> str:
+    return f"\x00hydromanip-mesh-{k}\x00"
+
+
+def _mark_meshes(value, meshes: list[bytes]):
+    """A copy of ``value`` with each mesh file's data replaced by a marker string; the packed
+    data are appended to ``meshes``."""
+    if isinstance(value, dict):
+        if value.get("type") == "_meshfile_geometry" and "data" in value:
+            meshes.append(pack(value["data"]))
+            return {**value, "data": _marker(len(meshes) - 1)}
+        return {k: _mark_meshes(v, meshes) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_mark_meshes(v, meshes) for v in value]
+    return value
 
 
 def write_html(path: str | Path, scene: Scene) -> Path:
