@@ -330,8 +330,42 @@ def test_unknown_kind_and_negative_singular_values_raise_input_error():
 def test_as_columns_uses_prefix_and_leaves_out_singular():
     meas = ellipsoid_measures(np.eye(3))
     cols = meas.as_columns("mve")
-    assert list(cols) == ["mve_yoshikawa", "mve_condition", "mve_isotropy", "mve_eccentricity"]
+    assert list(cols) == [
+        "mve_yoshikawa",
+        "mve_condition",
+        "mve_isotropy",
+        "mve_eccentricity",
+        "mve_w",
+    ]
     assert cols["mve_isotropy"] is meas.isotropy
+
+
+@pytest.mark.parametrize(("m", "n"), [(3, 3), (2, 3), (3, 6), (6, 6), (1, 4)])
+def test_w_is_the_product_of_the_singular_values_and_sqrt_det_j_jt(m, n):
+    """w (roboticstoolbox's ``manipulability``) against two oracles: numpy's SVD and
+    sqrt(det(J J^T)), for well-conditioned random J (seeded); the MFE's w is its reciprocal
+    and each Sigma_Y is c_m w."""
+    rng = np.random.default_rng(m * 10 + n)
+    J = rng.standard_normal((50, m, n))
+    vel, force = ellipsoid_measures(J, "velocity"), ellipsoid_measures(J, "force")
+    product = np.prod(np.linalg.svd(J, compute_uv=False), axis=1)
+    det = np.sqrt(np.linalg.det(J @ np.swapaxes(J, 1, 2)))
+    # the SVD and LU rounding grow with the condition number; ~1e-14 relative here (cond < 1e3)
+    cond = np.linalg.cond(J)
+    assert cond.max() < 1e3
+    tol = 100 * n * np.finfo(float).eps * cond
+    assert np.all(np.abs(vel.w - product) <= tol * product)
+    assert np.all(np.abs(vel.w - det) <= tol * det)
+    assert np.all(np.abs(force.w * product - 1) <= tol)
+    c = unit_ball_volume(m)
+    np.testing.assert_allclose(vel.yoshikawa, c * vel.w, rtol=4 * np.finfo(float).eps)
+    np.testing.assert_allclose(force.yoshikawa, c * force.w, rtol=4 * np.finfo(float).eps)
+
+
+def test_w_at_a_singular_sample_is_0_for_velocity_and_inf_for_force():
+    J = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 0]]])
+    assert ellipsoid_measures(J, "velocity").w[0] == 0.0
+    assert ellipsoid_measures(J, "force").w[0] == np.inf
 
 
 @pytest.mark.parametrize("family", FAMILIES)

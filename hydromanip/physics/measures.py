@@ -40,6 +40,9 @@ ELLIPSOIDS = ("mve", "mfe", "mpe", "mpe_nl")
 MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
 #: Every measure column, ``{ellipsoid}_{measure}``, ellipsoid by ellipsoid.
 MEASURE_NAMES = tuple(f"{p}_{m}" for p in ELLIPSOIDS for m in MEASURES)
+#: The columns of each ellipsoid in a run's timeseries: the paper's four measures, and ``w``,
+#: the plain Yoshikawa measure (the product of the semi-axes, without the paper's c_k).
+COLUMN_MEASURES = (*MEASURES, "w")
 
 
 def unit_ball_volume(n: int) -> float:
@@ -64,11 +67,15 @@ class EllipsoidMeasures:
     """Per-sample measures of one ellipsoid along a run of N samples.
 
     Attributes:
-        yoshikawa: Ellipsoid volume c_k * prod(semi-axes), shape (N,).
+        yoshikawa: Ellipsoid volume c_k * prod(semi-axes), the paper's Sigma_Y, shape (N,).
         condition: sigma_1 / sigma_k, >= 1, inf at singular samples, shape (N,).
         isotropy: sigma_k / sigma_1 in [0, 1], 0 at singular samples, shape (N,).
         eccentricity: sqrt(1 - isotropy**2) in [0, 1], shape (N,).
         singular: True where sigma_k <= rtol * sigma_1, shape (N,), bool.
+        w: The plain Yoshikawa measure prod(semi-axes) = yoshikawa / c_k, shape (N,):
+            sigma_1 ... sigma_k = sqrt(det(M M^T)) for the velocity kind (roboticstoolbox's
+            ``manipulability`` of J), 1 / (sigma_1 ... sigma_k) for the force kind; 0 and inf
+            at singular samples, as the volume (docs/physics.md §9.3).
     """
 
     yoshikawa: np.ndarray
@@ -76,10 +83,12 @@ class EllipsoidMeasures:
     isotropy: np.ndarray
     eccentricity: np.ndarray
     singular: np.ndarray
+    w: np.ndarray
 
     def as_columns(self, prefix: str) -> dict[str, np.ndarray]:
-        """Return the four measures keyed ``{prefix}_{measure}`` (``singular`` left out)."""
-        return {f"{prefix}_{name}": getattr(self, name) for name in MEASURES}
+        """Return the measures of :data:`COLUMN_MEASURES` keyed ``{prefix}_{measure}``
+        (``singular`` left out)."""
+        return {f"{prefix}_{name}": getattr(self, name) for name in COLUMN_MEASURES}
 
 
 def _as_batch(M: np.ndarray) -> np.ndarray:
@@ -171,14 +180,17 @@ def measures_from_singular_values(
     c = unit_ball_volume(k)
     with np.errstate(over="ignore", under="ignore", divide="ignore"):
         w = functools.reduce(np.multiply, [np.where(regular, x, 1.0) for x in cols])
-        volume = c * w if kind == "velocity" else c / w
-    volume[singular] = 0.0 if kind == "velocity" else np.inf
+        if kind == "force":
+            w = 1.0 / w
+        w[singular] = 0.0 if kind == "velocity" else np.inf
+        volume = c * w
     return EllipsoidMeasures(
         yoshikawa=volume,
         condition=condition,
         isotropy=isotropy,
         eccentricity=eccentricity,
         singular=singular,
+        w=w,
     )
 
 

@@ -87,10 +87,17 @@ def format_summary(summary: dict) -> str:
     err, kb = summary["max_tracking_error_m"], summary["max_bernoulli_ratio"]
     lines = [
         f"samples: {summary['samples']}   max tracking error: {err:.2e} m",
-        "energy per lap [J]: mechanical {mechanical:.3g} (|.| {mechanical_absolute:.4g}), "
-        "hydraulic {hydraulic:.4g}, pump {pump:.4g}, valve loss {valve_loss:.4g}".format(**e),
-        f"peak pump power: {p['pump']:.4g} W   max K_b v^2/P_p: {kb:.2e}",
-        f"feasible: {'yes' if f['feasible'] else 'NO'} ({f['infeasible_samples']} infeasible)",
+        "energy per lap [J]: pump {pump:.4g}, hydraulic (at the inlets) {hydraulic:.4g}, "
+        "valve loss {valve_loss:.4g}, mechanical (net) {mechanical:.3g}".format(**e),
+        "  mechanical (net) is the actuators' work on the arm, ~0 on a closed path (gravity is "
+        "conservative): they put in {:.4g} J and take {:.4g} J back".format(
+            (e["mechanical_absolute"] + e["mechanical"]) / 2,
+            (e["mechanical_absolute"] - e["mechanical"]) / 2,
+        ),
+        f"peak pump power: {p['pump']:.4g} W   max K_b v^2/P_p (Bernoulli term / pump power): "
+        f"{kb:.2e} [-]",
+        f"feasible: {'yes' if f['feasible'] else 'NO'} ({f['infeasible_samples']} of "
+        f"{summary['samples']} samples infeasible)",
     ]
     units = {
         "joint_limits": ("deg", np.degrees),
@@ -126,5 +133,10 @@ def format_summary(summary: dict) -> str:
                 f"[{row['limit_lower']:.1f}, {row['limit_upper']:.1f}]; path inside: "
                 f"{'yes' if row['path_inside'] else 'NO'}"
             )
+    lines.append(
+        "correlation of each measure with the total pump power P_pump [W]: Pearson, Spearman, "
+        "windowed cc (eq. 24) are dimensionless [-], the cc's lag in [s]; units of the "
+        "measures: docs/physics.md §9.3"
+    )
     lines.append(format_table(summary["analysis"]))
     return "\n".join(lines)

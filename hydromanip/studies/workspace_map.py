@@ -420,14 +420,33 @@ def summary(wmap: WorkspaceMap) -> dict:
     return out
 
 
+#: The unit of each field in the terminal report (k: see :func:`format_summary`).
+_UNITS = {
+    "mve_isotropy": "[-]",
+    "mve_yoshikawa": "[m^k/rad^k]",
+    "mfe_yoshikawa": "[m^-k rad^k]",
+    "mpe_isotropy": "[-]",
+    "mpe_yoshikawa": "[(W s/rad)^k]",
+    "pump_worst": "[W/(m/s)]",
+    "pump_mean": "[W/(m/s)]",
+}
+
+
 def format_summary(wmap: WorkspaceMap) -> list[str]:
     """Lines of the terminal report."""
     s = summary(wmap)
-    lines = [f"  {'field':14s} {'min':>11s} {'median':>11s} {'max':>11s}"]
+    lines = [f"  {'field':14s} {'min':>11s} {'median':>11s} {'max':>11s}  unit"]
     for name, r in s["fields"].items():
         if r["min"] is None:
             continue
-        lines.append(f"  {name:14s} {r['min']:11.4g} {r['median']:11.4g} {r['max']:11.4g}")
+        lines.append(
+            f"  {name:14s} {r['min']:11.4g} {r['median']:11.4g} {r['max']:11.4g}  "
+            f"{_UNITS.get(name, '')}"
+        )
+    lines.append(
+        "  (k: the number of task axes for the MVE and MFE, of actuators for the MPE; "
+        "docs/physics.md §9.3)"
+    )
     lines.append(
         f"  near singular: {100 * s['flags']['near_singular']:.1f} % of the reachable grid; "
         f"inside every stroke: {100 * s['flags']['stroke_ok']:.1f} %"
