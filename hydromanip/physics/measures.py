@@ -180,10 +180,10 @@ def measures_from_singular_values(
     c = unit_ball_volume(k)
     with np.errstate(over="ignore", under="ignore", divide="ignore"):
         w = functools.reduce(np.multiply, [np.where(regular, x, 1.0) for x in cols])
+        volume = c * w if kind == "velocity" else c / w
         if kind == "force":
             w = 1.0 / w
-        w[singular] = 0.0 if kind == "velocity" else np.inf
-        volume = c * w
+    volume[singular] = w[singular] = 0.0 if kind == "velocity" else np.inf
     return EllipsoidMeasures(
         yoshikawa=volume,
         condition=condition,
