@@ -20,7 +20,8 @@ REPO = Path(__file__).resolve().parent.parent
 A_A, A_B = 3.167e-3, 2.6603e-3  # cap and annulus areas [m^2], paper Table 4
 P_S = 7.2e6  # supply pressure [Pa]
 
-_MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")
+_MEASURES = ("yoshikawa", "condition", "isotropy", "eccentricity")  # the paper's
+_COLUMN_MEASURES = (*_MEASURES, "w")  # and the plain Yoshikawa measure
 #: DESIGN.md "Interfaces", in file order, for the 3-joint arm.
 COLUMNS = (
     ["t"]
@@ -29,10 +30,10 @@ COLUMNS = (
     + [f"{p}{i}" for p in ("tau", "L", "dLdq", "v", "F", "pA", "pB", "Q") for i in (1, 2, 3)]
     + [f"{p}{i}" for p in ("P_mech", "P_hyd", "P_pump") for i in (1, 2, 3)]
     + ["P_mech", "P_hyd", "P_pump"]
-    + [f"{e}_{m}" for e in ("mve", "mfe", "mpe", "mpe_nl") for m in _MEASURES]
+    + [f"{e}_{m}" for e in ("mve", "mfe", "mpe", "mpe_nl") for m in _COLUMN_MEASURES]
     + ["det_J", "det_KL", "feasible"]
 )
-# The CSV is written with 17 significant digits: values read back are the doubles written,
+# The CSV holds the shortest round-trip decimals: values read back are the doubles written,
 # so sums over it agree with the run's own sums to accumulation-order round-off (~1e-13).
 CSV_REL = 1e-12
 
