@@ -161,11 +161,18 @@ def format_summary(summary: dict) -> str:
     err, kb = summary["max_tracking_error_m"], summary["max_bernoulli_ratio"]
     lines = [
         f"samples: {summary['samples']}   max tracking error: {err:.2e} m",
-        f"energy {'per lap' if per else 'total'} [J]: mechanical {_g(e['mechanical'], '.3g')} "
-        f"(|.| {_g(e['mechanical_absolute'])}), hydraulic {_g(e['hydraulic'])}, "
-        f"pump {_g(e['pump'])}, valve loss {_g(e['valve_loss'])}",
-        f"peak pump power: {_g(p['pump'])} W   max K_b v^2/P_p: {kb:.2e}",
-        f"feasible: {'yes' if f['feasible'] else 'NO'} ({f['infeasible_samples']} infeasible)",
+        f"energy {'per lap' if per else 'total'} [J]: pump {_g(e['pump'])}, hydraulic (at the "
+        f"inlets) {_g(e['hydraulic'])}, valve loss {_g(e['valve_loss'])}, mechanical (net) "
+        f"{_g(e['mechanical'], '.3g')}",
+        "  mechanical (net) is the actuators' work on the arm, ~0 on a closed path (gravity is "
+        "conservative): they put in {:.4g} J and take {:.4g} J back".format(
+            (e["mechanical_absolute"] + e["mechanical"]) / 2,
+            (e["mechanical_absolute"] - e["mechanical"]) / 2,
+        ),
+        f"peak pump power: {_g(p['pump'])} W   max K_b v^2/P_p (Bernoulli term / pump power): "
+        f"{kb:.2e} [-]",
+        f"feasible: {'yes' if f['feasible'] else 'NO'} ({f['infeasible_samples']} of "
+        f"{summary['samples']} samples infeasible)",
     ]
     units = {
         "joint_limits": ("deg", np.degrees),
@@ -215,5 +222,10 @@ def format_summary(summary: dict) -> str:
         lines.append(
             f"  measured vs model, actuator {row['actuator']} ({row['joint']}) [MPa]: {diffs}"
         )
+    lines.append(
+        "correlation of each measure with the total supply power P_supply [W]: Pearson, Spearman, "
+        "windowed cc (eq. 24) are dimensionless [-], the cc's lag in [s]; units of the "
+        "measures: docs/physics.md §9.3"
+    )
     lines.append(format_table(summary["analysis"]))
     return "\n".join(lines)
