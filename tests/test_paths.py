@@ -161,7 +161,7 @@ def test_run_with_a_path_writes_every_output(tmp_path, capsys):
     """``hydromanip run --path``: x_ref in timeseries.csv is the spline at the samples (the
     waypoints themselves at their times), the summary per lap for the closed path."""
     from hydromanip.cli import main
-    from hydromanip.io.output import read_timeseries
+    from hydromanip.io.timeseries import read_timeseries
 
     t, x = _circle_waypoints(Circle(), 40)
     csv = _write(tmp_path / "c.csv", "t,x,y,z", np.column_stack([t, x]))
