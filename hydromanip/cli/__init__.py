@@ -12,15 +12,40 @@ from hydromanip.cli import optimize as optimize_cmd
 from hydromanip.cli import run as run_cmd
 from hydromanip.cli import urdf as urdf_cmd
 from hydromanip.cli import view as view_cmd
-from hydromanip.cli.common import option_hint
+from hydromanip.cli._process import TERMINATING, Terminated, terminating_signals
+from hydromanip.cli.common import check_numbers, option_hint
 from hydromanip.errors import HydromanipError, one_line
 
 
+def _is_negative_number(token: str) -> bool:
+    """Whether ``token`` is a negative number argparse would take for an option ("-1e-9",
+    "-2.", "-inf"): its own pattern knows only "-5" and "-0.5"."""
+    if not token.startswith("-") or token.startswith("--"):
+        return False
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message and exit status 2."""
+    """argparse with a one-line error message and exit status 2, and negative numbers in any
+    notation taken as values."""
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's, with each negative number before a "--" given a leading space: argparse
+        takes a token holding a space for a value, never for an option, and float() and int()
+        ignore the space. No option of hydromanip looks like a number."""
+        tokens = list(sys.argv[1:] if args is None else args)
+        end = tokens.index("--") if "--" in tokens else len(tokens)
+        for i in range(end):
+            if _is_negative_number(tokens[i]):
+                tokens[i] = " " + tokens[i]
+        return super().parse_known_args(tokens, namespace)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,12 +91,13 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 def _dispatch(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
     """Run the command of ``argv``: an error is one line naming the options it concerns
-    (exit 2), Ctrl-C exit 130."""
+    (exit 2), Ctrl-C exit 130, SIGTERM 143 and SIGHUP 129 (handled only while it runs)."""
     args = parser.parse_args(argv)
     try:
-        with warnings.catch_warnings():
+        with terminating_signals(), warnings.catch_warnings():
             warnings.simplefilter("default")
             warnings.showwarning = _show_warning  # restored when the block ends
+            check_numbers(args)
             return args.func(args)
     except HydromanipError as exc:
         print(f"{parser.prog}: error: {exc}{option_hint(exc)}", file=sys.stderr)
@@ -79,6 +105,9 @@ def _dispatch(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
     except KeyboardInterrupt:
         print(f"{parser.prog}: interrupted; earlier results are unchanged", file=sys.stderr)
         return 130
+    except Terminated as exc:
+        print(f"{parser.prog}: terminated by {exc}; earlier results are unchanged", file=sys.stderr)
+        return TERMINATING[exc.signum]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,11 +22,59 @@ from concurrent.futures import ProcessPoolExecutor
 FIGURE_WORKERS = 2
 
 
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP arrived: raised in the main thread like KeyboardInterrupt for SIGINT,
+    so that every ``finally`` and context manager on the way out runs (the figure pool is shut
+    down, the staging directory removed, a xacro child killed by ``subprocess.run``).
+
+    Attributes:
+        signum: The signal number.
+    """
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+#: The signals ended like Ctrl-C, and the exit status of each (128 + the number, as a shell
+#: reports a process killed by it).
+TERMINATING = {signal.SIGTERM: 143, signal.SIGHUP: 129}
+
+
+@contextlib.contextmanager
+def terminating_signals() -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`Terminated` in the main thread (once:
+    a repeated signal is ignored while the command unwinds); the previous handlers come back
+    when it ends. Outside the main thread, nothing is installed."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    raised = []
+
+    def handler(signum, frame):
+        if not raised:
+            raised.append(signum)
+            raise Terminated(signum)
+
+    previous = {sig: signal.signal(sig, handler) for sig in TERMINATING}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
 def _figure_worker() -> None:
-    """Initializer of a figure process: Ctrl-C belongs to the command (it cancels the figures
-    and shuts the pool down), so the process ignores SIGINT, which a terminal sends to the
-    whole process group; and it imports matplotlib now, while the command computes."""
+    """Initializer of a figure process: Ctrl-C and a hang-up belong to the command (it cancels
+    the figures and shuts the pool down), so the process ignores SIGINT and SIGHUP, which a
+    terminal sends to the whole process group; SIGTERM ends it at once (the command's handler,
+    inherited by the fork, is reset); and it imports matplotlib now, while the command
+    computes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     import matplotlib.backends.backend_agg
     import matplotlib.figure  # noqa: F401
 

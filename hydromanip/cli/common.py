@@ -203,3 +203,87 @@ def add_viewer_options(p: argparse.ArgumentParser) -> None:
         help="keep the live server up until Ctrl-C or SIGTERM even when not attached to a "
         "terminal (by default it only stays up in a terminal)",
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# Numbers at the edge and the work budget
+
+#: The range of each number option (argparse dest -> low, high, unit, whether low is allowed):
+#: finite, and wide enough for any arm (a kilometre, a tonne-scale payload x 1000) but not so
+#: wide that a product of them overflows a float or an integer (rate x period x laps stays
+#: below 1e19). Vectors are checked element by element; the work they imply is checked by
+#: the budget (:mod:`hydromanip.studies.budget`).
+NUMBER_RANGES = {
+    "center": (-1e3, 1e3, "[m]", True),
+    "radius": (0.0, 1e3, "[m]", False),
+    "normal": (-1e308, 1e308, "", True),
+    "period": (0.0, 1e6, "[s]", False),
+    "laps": (1, 10**6, "", True),
+    "rate": (0.0, 1e7, "[Hz]", False),
+    "payload": (0.0, 1e6, "[kg]", True),
+    "length_scale": (0.0, 1e3, "[m]", False),
+    "trail": (0, 10**7, "", True),
+    "ellipsoid_scale": (0.0, 1e6, "[m per unit]", False),
+    "y": (-1e3, 1e3, "[m]", True),
+    "n": (4, 10**15, "", True),
+    "box": (-1e3, 1e3, "[m]", True),
+    "tilt": (0.0, 90.0, "[deg]", True),
+    "grid": (0, 10**6, "", True),
+    "popsize": (1, 10**6, "", True),
+    "maxiter": (0, 10**6, "", True),
+    "refine": (0, 10**6, "", True),
+    "index_refine": (0, 10**6, "", True),
+    "search_rate": (0.0, 1e7, "[Hz]", False),
+    "margin": (0.0, 0.5, "", True),
+    "seed": (0, 2**32 - 1, "", True),
+    "workers": (1, 1024, "", True),
+    "max_memory": (0.0, 1e9, "[MB]", False),
+}
+
+
+def check_numbers(args: argparse.Namespace) -> None:
+    """Raise ConfigError for a number option that is not finite or is outside its range
+    (:data:`NUMBER_RANGES`); options left at None are not checked."""
+    import math
+
+    from hydromanip.errors import ConfigError
+
+    for name, (low, high, unit, closed) in NUMBER_RANGES.items():
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        for v in value if isinstance(value, (list, tuple)) else (value,):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                continue  # a choice such as map's --grid joint
+            try:
+                f = float(v)
+            except OverflowError:  # an int too large for a float
+                f = math.inf
+            below = f < low if closed else f <= low
+            if not math.isfinite(f) or below or f > high:
+                whole = isinstance(low, int)
+                interval = f"{'[' if closed else '('}{low:g}, {high:g}]"
+                raise ConfigError(
+                    f"{name} must be {'a whole' if whole else 'a finite'} number in {interval}"
+                    f"{' ' + unit if unit else ''}, got {v if whole else format(v, 'g')}",
+                    params=(name,),
+                )
+
+
+def add_budget_option(p: argparse.ArgumentParser) -> None:
+    """--max-memory (run, view, map, optimize)."""
+    p.add_argument(
+        "--max-memory",
+        type=float,
+        metavar="MB",
+        help="refuse work estimated to need more memory than this [MiB] (default: half the "
+        "machine's memory, at most 4096; docs/errors.md, 'Work budget')",
+    )
+
+
+def memory_limit(args: argparse.Namespace) -> float:
+    """The --max-memory limit [MiB] (its default if not given)."""
+    from hydromanip.studies.budget import default_limit_mb
+
+    limit = getattr(args, "max_memory", None)
+    return default_limit_mb() if limit is None else limit

@@ -8,13 +8,19 @@ from pathlib import Path
 from hydromanip.cli.common import (
     DEFAULT_OUT,
     add_arm_options,
+    add_budget_option,
     add_circle_options,
     add_task_options,
     add_viewer_options,
     load_arm,
+    memory_limit,
     run_config,
 )
 from hydromanip.cli.view import scene, show
+
+#: The columns that may hold inf (the measures and determinants at a singular pose); NaN is
+#: never written.
+INFINITE_COLUMNS = ("mve_", "mfe_", "mpe_", "det_")
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
@@ -31,6 +37,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
         "written; Meshcat is never loaded)",
     )
     add_viewer_options(p)
+    add_budget_option(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument(
         "--strict",
@@ -45,6 +52,10 @@ def analyse(args: argparse.Namespace):
     from dataclasses import replace
 
     arm, config = load_arm(args)
+    from hydromanip.studies.budget import run_budget
+
+    samples = args.laps * args.period * args.rate  # a float: it cannot overflow
+    run_budget(samples, len(arm.actuators), args.trail).check(memory_limit(args))
     from hydromanip.physics.trajectory import Circle, Task
     from hydromanip.studies.checks import check_result
     from hydromanip.studies.pipeline import analyse_circle
@@ -82,7 +93,14 @@ def run(args: argparse.Namespace) -> int:
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
     ellipsoids.html); see README.md."""
     from hydromanip.cli._process import figure_pool
-    from hydromanip.io.output import check_writable, result_set, write_json, write_timeseries
+    from hydromanip.io.output import (
+        check_columns,
+        check_writable,
+        result_set,
+        write_json,
+        write_timeseries,
+    )
+    from hydromanip.studies.summary import format_summary
     from hydromanip.viz import plots
 
     check_writable(args.out)  # fail before the long computation, creating nothing
@@ -91,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
     with figure_pool() as pool:
         result, summary = analyse(args)
         columns, table2 = result.columns(), summary["analysis"]["table2"]
+        check_columns(columns, infinite=INFINITE_COLUMNS)  # before the commit, as the text is
+        text = format_summary(summary)
         with result_set(out) as stage:  # all files or none: earlier results survive any failure
             built = []
 
@@ -104,8 +124,6 @@ def run(args: argparse.Namespace) -> int:
             )
         built = built[0]
     if not args.quiet:
-        from hydromanip.studies.summary import format_summary
-
-        print(format_summary(summary))
+        print(text)
         print(f"results written to {out}/")
     return show(args, out, built)

@@ -7,6 +7,9 @@
   was, and a failure while moving in (Ctrl-C included: it arrives as KeyboardInterrupt) rolls
   back the renames already done.
 - :func:`check_writable`: an early check that ``--out`` can be written, which creates nothing.
+- :func:`check_target`: only a regular file (or a missing name) is ever replaced: a device, FIFO,
+  socket, directory or symbolic link where a result would go is refused before anything is
+  written (renaming a file onto ``/dev/null`` as root would replace the device).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import json
 import os
 import secrets
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -33,14 +37,72 @@ def _reason(exc: OSError) -> str:
     return exc.strerror or exc.__class__.__name__
 
 
+_KINDS = (
+    (stat.S_ISREG, "a regular file"),
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _kind(path: Path, mode: int) -> str:
+    """What a path of ``st_mode`` ``mode`` (from lstat) is, in words."""
+    if stat.S_ISLNK(mode):
+        try:
+            to = f" to {_kind(path, os.stat(path).st_mode)}"
+        except OSError:
+            to = " that points nowhere"
+        return f"a symbolic link{to}"
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def check_target(path: str | os.PathLike) -> None:
+    """Raise OutputError unless ``path`` is a regular file or does not exist.
+
+    The type is taken with ``lstat``: a symbolic link is refused whatever it points to, since
+    replacing it would replace the link and writing through it would write elsewhere.
+
+    Raises:
+        OutputError: ``path`` is a directory, device, FIFO, socket or symbolic link (``errno``
+            EEXIST).
+    """
+    path = Path(path)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        if exc.errno == errno_codes.ENOTDIR:
+            return  # under a regular file: creating the parent directory fails with its message
+        raise OutputError(
+            f"cannot write {path}: {_reason(exc)}; choose another path",
+            path=str(path),
+            errno=exc.errno,
+        ) from exc
+    if not stat.S_ISREG(mode):
+        raise OutputError(
+            f"{path} is {_kind(path, mode)}, not a regular file; hydromanip replaces only "
+            "regular files: remove it or choose another path",
+            path=str(path),
+            errno=errno_codes.EEXIST,
+        )
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     On any exception the temporary file is removed and ``path`` is untouched,
     so a reader never sees a half-written file and earlier results survive.
+
+    Raises:
+        OutputError: ``path`` is not a regular file (:func:`check_target`), checked before the
+            temporary file is made and again before the rename; or it cannot be written.
     """
     path = Path(path)
+    check_target(path)
     tmp_path = path.with_name(f".{path.name}.{secrets.token_hex(8)}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -58,6 +120,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
     try:
         yield tmp_path
+        check_target(path)  # again: it may have been made a device meanwhile
         os.replace(tmp_path, path)
     except OSError as exc:
         tmp_path.unlink(missing_ok=True)
@@ -79,8 +142,10 @@ def check_writable(out: str | os.PathLike) -> None:
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
+        mode = os.lstat(out).st_mode
+        what = "a file" if stat.S_ISREG(mode) else _kind(out, mode)
         raise OutputError(
-            f"--out {out} is a file, not a directory; choose a directory for the results",
+            f"--out {out} is {what}, not a directory; choose a directory for the results",
             path=str(out),
             errno=errno_codes.ENOTDIR,
         )
@@ -106,6 +171,14 @@ def check_writable(out: str | os.PathLike) -> None:
         )
 
 
+def _is_regular(path: Path) -> bool:
+    """Whether ``path`` is a regular file itself (not a link to one)."""
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
 def _files(root: Path) -> list[str]:
     """Relative paths (POSIX) of the regular files under ``root``, sorted."""
     return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
@@ -113,6 +186,8 @@ def _files(root: Path) -> list[str]:
 
 def _previous_files(out: Path) -> list[str]:
     try:
+        if not stat.S_ISREG(os.lstat(out / MANIFEST).st_mode):
+            return []  # a FIFO would block the read: _check_targets refuses it
         names = json.loads((out / MANIFEST).read_text())
     except (OSError, ValueError):
         return []
@@ -125,6 +200,37 @@ def _previous_files(out: Path) -> list[str]:
     return safe
 
 
+def _check_targets(out: Path, names: list[str]) -> None:
+    """Raise OutputError unless each ``out / name`` is a regular file or missing and each
+    directory between ``out`` and it is a real directory (not a link) or missing."""
+    for name in names:
+        folder = _not_a_folder(out, name)
+        if folder is not None:
+            raise OutputError(
+                f"{folder} is {_kind(folder, os.lstat(folder).st_mode)}, not a directory; "
+                "hydromanip writes only into directories: remove it or choose another --out "
+                "directory",
+                path=str(folder),
+                errno=errno_codes.ENOTDIR,
+            )
+        check_target(out / name)
+
+
+def _not_a_folder(out: Path, name: str) -> Path | None:
+    """The first existing path between ``out`` and ``out / name`` that is not a real directory
+    (a file, a link, a device), or None."""
+    parts = Path(name).parts
+    for i in range(1, len(parts)):
+        folder = out.joinpath(*parts[:i])
+        try:
+            mode = os.lstat(folder).st_mode
+        except FileNotFoundError:
+            return None
+        if not stat.S_ISDIR(mode):
+            return folder
+    return None
+
+
 def _commit(stage: Path, out: Path) -> None:
     """Move every file of ``stage`` into ``out`` by renames; all or nothing.
 
@@ -134,6 +240,7 @@ def _commit(stage: Path, out: Path) -> None:
     """
     new = [name for name in _files(stage) if name != MANIFEST]
     stale = [name for name in _previous_files(out) if name not in new]
+    _check_targets(out, [*new, MANIFEST])  # before anything in ``out`` changes
     (stage / MANIFEST).write_text(json.dumps(new, indent=1) + "\n")
     backup = Path(tempfile.mkdtemp(prefix=".previous.", dir=stage))
     done: list[tuple[str, str]] = []  # (action, name), to undo in reverse order
@@ -143,7 +250,7 @@ def _commit(stage: Path, out: Path) -> None:
         for name in [*new, MANIFEST]:
             target, keep = out / name, backup / name
             target.parent.mkdir(parents=True, exist_ok=True)
-            had = target.is_file()
+            had = _is_regular(target)
             if had:
                 keep.parent.mkdir(parents=True, exist_ok=True)
                 try:
@@ -154,7 +261,8 @@ def _commit(stage: Path, out: Path) -> None:
             os.replace(stage / name, target)
         for name in stale:
             target, keep = out / name, backup / name
-            if target.is_file():
+            # a stale name that is now a link or device, or under a link: left alone
+            if _not_a_folder(out, name) is None and _is_regular(target):
                 keep.parent.mkdir(parents=True, exist_ok=True)
                 done.append(("removed", name))
                 os.replace(target, keep)
@@ -234,6 +342,29 @@ def result_set(out: str | os.PathLike) -> Iterator[Path]:
             for directory in missing:  # the parents made for the staging directory only
                 with contextlib.suppress(OSError):
                     directory.rmdir()
+
+
+def check_columns(columns: dict, infinite: tuple[str, ...] = ()) -> None:
+    """Raise OutputError if a column (name -> array) holds NaN anywhere, or inf outside the
+    columns whose names start with one of ``infinite``: such results are refused before any
+    file is committed, so that earlier results are never replaced by them."""
+    import numpy as np
+
+    bad = []
+    for name, values in columns.items():
+        v = np.asarray(values, dtype=float)
+        wrong = np.isnan(v) if name.startswith(infinite) else ~np.isfinite(v)
+        if wrong.any():
+            bad.append((name, int(np.count_nonzero(wrong)), v.size))
+    if bad:
+        name, count, size = bad[0]
+        more = f" (and {len(bad) - 1} more columns)" if len(bad) > 1 else ""
+        raise OutputError(
+            f"the results are not finite: column {name}{more} holds NaN or inf at {count} of "
+            f"{size} samples; an input far outside the model's range (such as the payload, the "
+            "radius or an actuator size) made the computation overflow; nothing was written: "
+            "check those inputs"
+        )
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:

@@ -57,7 +57,7 @@ class Circle:
     def __post_init__(self):
         _finite_vector(self.center, "center")
         n = _finite_vector(self.normal, "normal")
-        if np.linalg.norm(n) == 0:
+        if not np.any(n):
             raise ConfigError(
                 "normal must not be the zero vector; e.g. 0 0 1 for a horizontal circle",
                 params=("normal",),
@@ -84,7 +84,9 @@ class Circle:
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         """Orthonormal in-plane axes (e1, e2) with e1 x e2 along the normal; e1 is the world x
         axis projected on the plane (y if the normal is along x)."""
-        n = np.asarray(self.normal, float) / np.linalg.norm(self.normal)
+        n = np.asarray(self.normal, float)
+        n = n / np.abs(n).max()  # first to ~1: the length of (1e308, 1e308, 0) overflows
+        n /= np.linalg.norm(n)
         a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = a - (a @ n) * n
         e1 /= np.linalg.norm(e1)

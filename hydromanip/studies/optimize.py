@@ -205,7 +205,9 @@ def box_faces(box: Box, center: Sequence[float], rtol: float = 1e-3) -> list[str
 
 def tilted_normal(normal: Sequence[float], a: float, b: float) -> tuple[float, float, float]:
     """``normal`` rotated by ``a`` about the world x axis, then by ``b`` about y [rad]."""
-    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    n = np.asarray(normal, float)
+    n = n / np.abs(n).max()  # first to ~1: the length of (1e308, 1e308, 0) overflows
+    n /= np.linalg.norm(n)
     ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
     Rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
     Ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydromanip.errors import InputError, OutputError, RobotError
+from hydromanip.errors import InputError, OutputError, RobotError, one_line
 from hydromanip.io.output import atomic_path
 from hydromanip.physics.measures import ellipsoid_axes
 
@@ -47,6 +47,12 @@ SCENE_FILE = "scene.npz"
 HTML_FILE = "ellipsoids.html"
 #: Version of the ``scene.npz`` layout; :meth:`SceneData.load` refuses other versions.
 FORMAT_VERSION = 1
+#: Most bytes the arrays of a ``scene.npz`` may declare, all together: 1 GiB (a default run's
+#: scene holds ~3 MB; 10^6 samples of a 6-joint arm ~1 GB).
+SCENE_CAP = 2**30
+#: Dimensions of each array of a scene file (the others are text or scalars).
+_NDIM = {"t": 1, "q": 2, "x": 2, "x_ref": 2, "J": 3, "K_L": 3, "base": 3, "rod": 3}
+_NDIM |= dict.fromkeys(("is_cylinder", "closed_length", "stroke", "cap_area", "annulus_area"), 1)
 #: Display rate of the animation [frames per s]; playback is real time.
 FPS = 30.0
 #: Root of the scene in Meshcat's tree.
@@ -208,11 +214,7 @@ class SceneData:
         hint = f"run `python scripts/run_circle.py --out {directory}` to make it"
         if not path.is_file():
             raise OutputError(f"{path} does not exist; {hint}")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                raw = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError) as exc:
-            raise OutputError(f"cannot read {path}: {exc}; {hint}") from exc
+        raw = _read_npz(path, hint)
         version = int(raw.get("format_version", -1))
         if version != FORMAT_VERSION:
             raise OutputError(
@@ -233,7 +235,70 @@ class SceneData:
                 kwargs[f.name] = value
         except KeyError as exc:
             raise OutputError(f"{path} lacks {exc.args[0]!r}; {hint}") from exc
-        return cls(**kwargs)
+        except (TypeError, ValueError) as exc:
+            raise OutputError(f"{path} holds a malformed field ({exc}); {hint}") from exc
+        _check_arrays(path, kwargs, hint)
+        try:
+            return cls(**kwargs)
+        except InputError as exc:
+            raise OutputError(f"{path}: {exc}; {hint}") from exc
+
+
+def _read_npz(path: Path, hint: str) -> dict[str, np.ndarray]:
+    """The arrays of the npz file ``path``, read only after the header of each (its dtype and
+    shape, read from the zip member without its data) is checked: no object arrays (pickles),
+    no more bytes than the member holds, at most :data:`SCENE_CAP` bytes in all. A truncated or
+    forged file is an OutputError, never a MemoryError."""
+    import zipfile
+    import zlib
+
+    total = 0
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for info in archive.infolist():
+                with archive.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    read = (
+                        np.lib.format.read_array_header_1_0
+                        if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0
+                    )
+                    shape, _, dtype = read(member)
+                if dtype.hasobject:
+                    raise ValueError(f"{info.filename} holds Python objects")
+                nbytes = math.prod(shape) * dtype.itemsize
+                if nbytes > info.file_size:
+                    raise ValueError(f"{info.filename} declares {nbytes} bytes, more than it holds")
+                total += nbytes
+                if total > SCENE_CAP:
+                    raise ValueError(f"its arrays exceed {SCENE_CAP / 2**30:g} GiB")
+            with np.load(path, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise OutputError(f"cannot read {path}: {one_line(exc, 200)}; {hint}") from exc
+
+
+def _check_arrays(path: Path, values: dict, hint: str) -> None:
+    """Refuse scene arrays of a wrong kind or dimension, or with a NaN or inf."""
+    for name, ndim in _NDIM.items():
+        value = values[name]
+        if value.dtype.kind not in "biuf" or value.ndim != ndim:
+            raise OutputError(
+                f"{path}: {name!r} is a {value.dtype} array of {value.ndim} dimensions, not "
+                f"{ndim} of numbers; {hint}"
+            )
+        if not np.isfinite(value).all():
+            raise OutputError(f"{path}: {name!r} holds NaN or inf; {hint}")
+        values[name] = value.astype(bool if name == "is_cylinder" else float)
+    n, N = len(values["actuator_names"]), len(values["t"])
+    want = {"x": (N, 3), "x_ref": (N, 3), "K_L": (N, n, n), "base": (N, n, 3), "rod": (N, n, 3)}
+    want |= {k: (n,) for k, d in _NDIM.items() if d == 1 and k != "t"}
+    for name, shape in want.items():
+        if values[name].shape != shape:
+            raise OutputError(
+                f"{path}: {name!r} has shape {values[name].shape}, not {shape} ({N} samples, "
+                f"{n} actuators); {hint}"
+            )
 
 
 # --------------------------------------------------------------------------------------------
