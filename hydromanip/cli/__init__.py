@@ -34,6 +34,7 @@ class _Parser(argparse.ArgumentParser):
     notation taken as values."""
 
     def error(self, message: str):
+        message = message.replace("' -", "'-")  # a value shown without its added space
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
     def parse_known_args(self, args=None, namespace=None):

@@ -7,7 +7,7 @@ import argparse
 import time
 from pathlib import Path
 
-from hydromanip.cli.common import add_arm_options, load_arm
+from hydromanip.cli.common import add_arm_options, add_budget_option, load_arm, memory_limit
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
@@ -29,6 +29,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", type=Path, default=Path("results/map"), help="output directory (results/map)"
     )
+    add_budget_option(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -36,12 +37,14 @@ def workspace_map(args: argparse.Namespace) -> int:
     """Map the workspace: compute, write ``map.npz``, ``map.json`` and ``map_*.png`` into
     ``args.out``; see docs/map.md."""
     from hydromanip.io.map_files import write_npz, write_summary
-    from hydromanip.io.output import check_writable
+    from hydromanip.io.output import check_writable, result_set
+    from hydromanip.studies.budget import map_budget
     from hydromanip.studies.workspace_map import format_summary
     from hydromanip.studies.workspace_map import workspace_map as compute
     from hydromanip.viz.map_plots import write_figures
 
     check_writable(args.out)
+    map_budget(args.n).check(memory_limit(args))
     arm, _ = load_arm(args)
     t0 = time.perf_counter()
     wmap = compute(
@@ -49,18 +52,20 @@ def workspace_map(args: argparse.Namespace) -> int:
     )
     t1 = time.perf_counter()
     out = Path(args.out)
-    write_npz(wmap, out / "map.npz")
-    figures = write_figures(wmap, out)
-    t2 = time.perf_counter()
-    wmap.info["seconds"] = {"compute": round(t1 - t0, 3), "write": round(t2 - t1, 3)}
-    write_summary(wmap, out / "map.json")
+    with result_set(out) as stage:  # all files or none: earlier results survive any failure
+        write_npz(wmap, stage / "map.npz")
+        figures = write_figures(wmap, stage)
+        t2 = time.perf_counter()
+        wmap.info["seconds"] = {"compute": round(t1 - t0, 3), "write": round(t2 - t1, 3)}
+        write_summary(wmap, stage / "map.json")
+        text = format_summary(wmap)
     if not args.quiet:
         n = wmap.info["configurations"]
         print(
             f"{n} configurations ({' x '.join(map(str, wmap.shape))}, {wmap.grid} grid) in "
             f"{t1 - t0:.2f} s ({n / (t1 - t0):,.0f} /s); files in {t2 - t1:.2f} s"
         )
-        for line in format_summary(wmap):
+        for line in text:
             print(line)
         print(f"map written to {out}/ (map.npz, map.json, {len(figures)} figures)")
     return 0

@@ -8,9 +8,11 @@ from pathlib import Path
 
 from hydromanip.cli.common import (
     add_arm_options,
+    add_budget_option,
     add_circle_options,
     add_task_options,
     load_arm,
+    memory_limit,
     run_config,
 )
 
@@ -101,6 +103,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
         default=DEFAULT_OPTIMIZE_OUT,
         help=f"output directory (default {DEFAULT_OPTIMIZE_OUT})",
     )
+    add_budget_option(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -161,6 +164,7 @@ def optimize(args: argparse.Namespace) -> int:
     cli_args += ["--task-axes", task.axes, "--length-scale", repr(task.length_scale)]
     cli_args += ["--payload", repr(args.payload), "--power-pressure", args.power_pressure]
     config = run_config(args, arm, config, task, cli_args=cli_args)
+    _budget(settings, args.period, len(arm.actuators)).check(memory_limit(args))
     result = optimize_placement(
         arm,
         template(radius),
@@ -174,7 +178,23 @@ def optimize(args: argparse.Namespace) -> int:
     with result_set(args.out) as stage:  # all files or none
         summary = write_outputs(result, stage)
         write_optimize_figures(result, stage / "figures")
+        text = format_report(summary)
     if not args.quiet:
-        print(format_report(summary))
+        print(text)
         print(f"results written to {args.out}/")
     return 0
+
+
+def _budget(settings, period: float, joints: int):
+    """The most a search of ``settings`` costs (:mod:`hydromanip.studies.budget`): every
+    parameter free (x, y, z and the two tilts), two refinements per measure."""
+    from hydromanip.physics.measures import MEASURE_NAMES
+    from hydromanip.studies.budget import optimize_budget, search_evaluations
+
+    s = settings
+    dims = 3 + (2 if s.tilt_deg > 0 else 0)
+    evaluations = search_evaluations(
+        s.grid, s.popsize, s.maxiter, s.refine, s.index_refine, dims, len(MEASURE_NAMES)
+    )
+    samples = period * s.search_rate * s.search_laps
+    return optimize_budget(evaluations, samples, joints, s.workers)

@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     ellipsoids.html); see README.md."""
     from hydromanip.cli._process import figure_pool
     from hydromanip.io.output import (
-        check_columns,
+        check_values,
         check_writable,
         result_set,
         write_json,
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     with figure_pool() as pool:
         result, summary = analyse(args)
         columns, table2 = result.columns(), summary["analysis"]["table2"]
-        check_columns(columns, infinite=INFINITE_COLUMNS)  # before the commit, as the text is
+        check_values(columns, summary, INFINITE_COLUMNS)  # before the commit, as the text is
         text = format_summary(summary)
         with result_set(out) as stage:  # all files or none: earlier results survive any failure
             built = []

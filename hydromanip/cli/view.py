@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hydromanip.cli.common import DEFAULT_OUT, add_viewer_options
+from hydromanip.cli.common import DEFAULT_OUT, add_budget_option, add_viewer_options, memory_limit
 
 
 def scene(args: argparse.Namespace, out: Path, result=None):
@@ -51,9 +51,13 @@ def add_options(p: argparse.ArgumentParser) -> None:
         help=f"a run's --out (default {DEFAULT_OUT})",
     )
     add_viewer_options(p)
+    add_budget_option(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
 def view(args: argparse.Namespace) -> int:
     """Show an earlier run's scene live again (from DIR/scene.npz), without recomputing."""
+    from hydromanip.studies.budget import trail_budget
+
+    trail_budget(args.trail).check(memory_limit(args))
     return show(args, args.dir, scene(args, args.dir))

@@ -344,10 +344,11 @@ def result_set(out: str | os.PathLike) -> Iterator[Path]:
                     directory.rmdir()
 
 
-def check_columns(columns: dict, infinite: tuple[str, ...] = ()) -> None:
+def check_values(columns: dict, summary: object = None, infinite: tuple[str, ...] = ()) -> None:
     """Raise OutputError if a column (name -> array) holds NaN anywhere, or inf outside the
-    columns whose names start with one of ``infinite``: such results are refused before any
-    file is committed, so that earlier results are never replaced by them."""
+    columns whose names start with one of ``infinite``, or a number of ``summary`` (nested
+    dicts and lists) is NaN: such results are refused before any file is committed, so that
+    earlier results are never replaced by them."""
     import numpy as np
 
     bad = []
@@ -356,15 +357,36 @@ def check_columns(columns: dict, infinite: tuple[str, ...] = ()) -> None:
         wrong = np.isnan(v) if name.startswith(infinite) else ~np.isfinite(v)
         if wrong.any():
             bad.append((name, int(np.count_nonzero(wrong)), v.size))
+    where = ""
     if bad:
         name, count, size = bad[0]
         more = f" (and {len(bad) - 1} more columns)" if len(bad) > 1 else ""
+        where = f"column {name}{more} holds NaN or inf at {count} of {size} samples"
+    elif summary is not None and (key := _nan_key(summary)):
+        where = f"the summary's {key} is NaN"
+    if where:
         raise OutputError(
-            f"the results are not finite: column {name}{more} holds NaN or inf at {count} of "
-            f"{size} samples; an input far outside the model's range (such as the payload, the "
-            "radius or an actuator size) made the computation overflow; nothing was written: "
-            "check those inputs"
+            f"the results are not finite: {where}; an input far outside the model's range (such "
+            "as the payload, the radius or an actuator size) made the computation overflow; "
+            "nothing was written: check those inputs"
         )
+
+
+def _nan_key(obj: object, key: str = "") -> str:
+    """The key path of the first NaN in nested dicts and lists ('' if none)."""
+    if isinstance(obj, float) and obj != obj:
+        return key or "value"
+    if isinstance(obj, dict):
+        items = [(f"{key}.{k}" if key else str(k), v) for k, v in obj.items()]
+    elif isinstance(obj, list):
+        items = [(f"{key}[{i}]", v) for i, v in enumerate(obj)]
+    else:
+        return ""
+    for k, v in items:
+        found = _nan_key(v, k)
+        if found:
+            return found
+    return ""
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:
