@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 from hydromanip.errors import ConfigError
 
-#: Peak bytes per path sample and per joint of a run: ~6 kB per sample on the 3-joint arm
+#: Peak bytes per path sample and per joint of a run: ~8.3 kB per sample on the 3-joint arm
 #: (peak resident memory of ``run`` at 4000 and 40000 samples: +108 MB in the command's
-#: process and +96 MB in the figure processes for 36000 samples), rounded up.
-RUN_BYTES_PER_SAMPLE_JOINT = 2_000
+#: process and +96 MB in each of the two figure processes for 36000 samples), rounded up.
+RUN_BYTES_PER_SAMPLE_JOINT = 3_000
 #: Seconds per path sample and per joint of a run (~0.1 ms per sample on the 3-joint arm).
 RUN_SECONDS_PER_SAMPLE_JOINT = 4e-5
 #: Bytes per trail ellipsoid frame of the 3D scene, its page included (~3.8 kB measured for
@@ -36,9 +36,9 @@ MAP_BYTES_PER_CONFIGURATION = 64
 MAP_SECONDS_PER_CONFIGURATION = 2e-6
 #: Bytes kept per optimize evaluation (its candidate's measures, margins and energies).
 OPTIMIZE_BYTES_PER_EVALUATION = 4_000
-#: Fixed cost of a command (the interpreter, numpy, Pinocchio, matplotlib in the figure
-#: processes): ~230 MB measured for ``run``, counted in the estimate.
-BASE_BYTES = 256 * 2**20
+#: Fixed cost of a command (the interpreter, numpy, Pinocchio; matplotlib in each of the two
+#: figure processes): ~140 MB + 2 x 90 MB measured for ``run``, counted in the estimate.
+BASE_BYTES = 384 * 2**20
 #: The default limit: half the machine's memory, at most this [MiB].
 DEFAULT_LIMIT_MB = 4096
 
