@@ -97,6 +97,9 @@ def _dispatch(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
     try:
         with terminating_signals(), warnings.catch_warnings():
             warnings.simplefilter("default")
+            # a developer's warning, as Python's own default has it: a signal arriving while a
+            # module is imported leaves the file being read to the garbage collector
+            warnings.simplefilter("ignore", ResourceWarning)
             warnings.showwarning = _show_warning  # restored when the block ends
             check_numbers(args)
             return args.func(args)
