@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+import random
 import subprocess
 import sys
 import warnings
@@ -302,3 +303,37 @@ def test_hydraulics_direction_rule_at_rest(arm):
     np.testing.assert_array_equal(hyd.direction[:, 2], [1, 1, 1, 1])
     assert np.isfinite(hyd.pA).all() and np.all(hyd.Q[v == 0] == 0)
     assert math.isfinite(float(hyd.valve_loss.sum()))
+
+
+# ---------------------------------------------------------------------------------------------
+# The hostile classes (issue 16): scene files, huge numbers, output targets, signals
+
+
+def test_fuzz_of_the_hostile_classes_finds_only_documented_outcomes():
+    n = int(os.environ.get("HYDROMANIP_FUZZ_HOSTILE_N", "12"))
+    proc = subprocess.run(
+        [sys.executable, str(FUZZ), "--n", "0", "--hostile", str(n), "--signals", "2"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=max(300, 10 * n),
+    )
+    print(proc.stdout)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert f"hostile: {3 * n + 2} cases" in proc.stdout and "FAILURE" not in proc.stdout
+    for kind in ("scene", "numbers", "outputs", "signals"):
+        assert f"{kind} " in proc.stdout
+    assert proc.stdout.count(" 0 failures") == 4
+
+
+def test_hostile_scene_files_are_reproducible_and_damaged():
+    import io
+
+    fuzz = _fuzz_module()
+    buf = io.BytesIO()
+    np.savez(buf, t=np.arange(8.0), q=np.zeros((8, 3)), J=np.ones((8, 3, 3)))
+    data = buf.getvalue()
+    first = [fuzz.hostile_scene(data, random.Random(seed)) for seed in range(12)]
+    again = [fuzz.hostile_scene(data, random.Random(seed)) for seed in range(12)]
+    assert first == again
+    assert all(case != data for case in first)

@@ -413,6 +413,7 @@ def _run_and_signal(argv, delay: float, sig: int, cwd: Path, env=None):
 
 def test_sigterm_at_random_moments_of_a_run_exits_143_and_leaves_nothing(tmp_path):
     rng = random.Random(16)
+    codes = []
     for k in range(4):
         out = tmp_path / f"out{k}"
         delay = rng.uniform(0.3, 4.0)
@@ -422,6 +423,7 @@ def test_sigterm_at_random_moments_of_a_run_exits_143_and_leaves_nothing(tmp_pat
             signal.SIGTERM,
             tmp_path,
         )
+        codes.append(code)
         assert left == [], (delay, left)
         assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".partial")] == []
         if code == 0:  # it finished first: a complete set
@@ -430,6 +432,15 @@ def test_sigterm_at_random_moments_of_a_run_exits_143_and_leaves_nothing(tmp_pat
         assert code == 143, (delay, stderr)
         assert stderr == "hydromanip: terminated by SIGTERM; earlier results are unchanged\n"
         assert not out.exists()
+    assert 143 in codes  # at least one signal came while it ran
+
+
+def test_sigterm_during_an_optimize_search_ends_its_workers(tmp_path):
+    argv = ["optimize", "--quick", "--workers", "2", "--quiet", "--out", str(tmp_path / "o")]
+    code, stderr, left = _run_and_signal(argv, 6.0, signal.SIGTERM, tmp_path)
+    assert (code, left) == (143, [])
+    assert stderr == "hydromanip: terminated by SIGTERM; earlier results are unchanged\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
 def test_sighup_exits_129(tmp_path):
