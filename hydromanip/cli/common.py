@@ -208,11 +208,11 @@ def add_viewer_options(p: argparse.ArgumentParser) -> None:
 # ---------------------------------------------------------------------------------------------
 # Numbers at the edge and the work budget
 
-#: The range of each number option (argparse dest -> low, high, unit, whether low is allowed):
-#: finite, and wide enough for any arm (a kilometre, a tonne-scale payload x 1000) but not so
-#: wide that a product of them overflows a float or an integer (rate x period x laps stays
-#: below 1e19). Vectors are checked element by element; the work they imply is checked by
-#: the budget (:mod:`hydromanip.studies.budget`).
+#: The range of each number option (argparse dest -> low, high, unit, whether low itself is
+#: allowed): wide enough for any arm
+#: (a kilometre, a thousand tonnes of payload) but not so wide that a product of them overflows
+#: a float or an integer. Vectors are checked element by element; the work they imply is
+#: checked by the budget (:mod:`hydromanip.studies.budget`).
 NUMBER_RANGES = {
     "center": (-1e3, 1e3, "[m]", True),
     "radius": (0.0, 1e3, "[m]", False),
@@ -227,24 +227,26 @@ NUMBER_RANGES = {
     "y": (-1e3, 1e3, "[m]", True),
     "n": (4, 10**15, "", True),
     "box": (-1e3, 1e3, "[m]", True),
-    "tilt": (0.0, 90.0, "[deg]", True),
     "grid": (0, 10**6, "", True),
     "popsize": (1, 10**6, "", True),
     "maxiter": (0, 10**6, "", True),
     "refine": (0, 10**6, "", True),
     "index_refine": (0, 10**6, "", True),
     "search_rate": (0.0, 1e7, "[Hz]", False),
-    "margin": (0.0, 0.5, "", True),
     "seed": (0, 2**32 - 1, "", True),
     "workers": (1, 1024, "", True),
     "max_memory": (0.0, 1e9, "[MB]", False),
 }
+#: The options whose NaN, inf and lower bound no library function checks: the edge checks them
+#: whole. For the others, the library's own message (e.g. "radius must be a finite number > 0
+#: [m], got nan") is kept, and the edge adds the upper bound (and the lower one of a signed
+#: range).
+_CHECKED_WHOLE = {"y", "max_memory"}
 
 
 def check_numbers(args: argparse.Namespace) -> None:
-    """Raise ConfigError for a number option that is not finite or is outside its range
-    (:data:`NUMBER_RANGES`); options left at None are not checked."""
-    import math
+    """Raise ConfigError for a number option outside its range (:data:`NUMBER_RANGES`), before
+    any work; options left at None, and values the library refuses itself, pass."""
 
     from hydromanip.errors import ConfigError
 
@@ -255,19 +257,33 @@ def check_numbers(args: argparse.Namespace) -> None:
         for v in value if isinstance(value, (list, tuple)) else (value,):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 continue  # a choice such as map's --grid joint
-            try:
-                f = float(v)
-            except OverflowError:  # an int too large for a float
-                f = math.inf
-            below = f < low if closed else f <= low
-            if not math.isfinite(f) or below or f > high:
-                whole = isinstance(low, int)
-                interval = f"{'[' if closed else '('}{low:g}, {high:g}]"
-                raise ConfigError(
-                    f"{name} must be {'a whole' if whole else 'a finite'} number in {interval}"
-                    f"{' ' + unit if unit else ''}, got {v if whole else format(v, 'g')}",
-                    params=(name,),
-                )
+            if not _refused_here(name, v):
+                continue  # in range, or left to the library's own message
+            integer = isinstance(low, int)
+            raise ConfigError(
+                f"{name} must be {'a whole' if integer else 'a finite'} number in "
+                f"{'[' if closed else '('}{low:g}, {high:g}]{' ' + unit if unit else ''}, got "
+                f"{v if integer else format(v, 'g')}",
+                params=(name,),
+            )
+
+
+def _refused_here(name: str, v: float) -> bool:
+    """Whether the edge refuses ``v`` for option ``name``: a finite value (or an int too large
+    for a float) beyond the range, or below a signed range; for :data:`_CHECKED_WHOLE` also
+    NaN, inf and the lower bound."""
+    import math
+
+    low, high, _, closed = NUMBER_RANGES[name]
+    try:
+        f = float(v)
+    except OverflowError:  # an int too large for a float: beyond any range
+        return True
+    if (f >= low if closed else f > low) and f <= high:
+        return False
+    if name in _CHECKED_WHOLE:
+        return True
+    return (math.isfinite(f) and f > high) or (low < 0 and f < low)
 
 
 def add_budget_option(p: argparse.ArgumentParser) -> None:

@@ -164,7 +164,7 @@ def optimize(args: argparse.Namespace) -> int:
     cli_args += ["--task-axes", task.axes, "--length-scale", repr(task.length_scale)]
     cli_args += ["--payload", repr(args.payload), "--power-pressure", args.power_pressure]
     config = run_config(args, arm, config, task, cli_args=cli_args)
-    _budget(settings, args.period, len(arm.actuators)).check(memory_limit(args))
+    _budget(settings, template(radius).period, len(arm.actuators)).check(memory_limit(args))
     result = optimize_placement(
         arm,
         template(radius),

@@ -52,10 +52,6 @@ def analyse(args: argparse.Namespace):
     from dataclasses import replace
 
     arm, config = load_arm(args)
-    from hydromanip.studies.budget import run_budget
-
-    samples = args.laps * args.period * args.rate  # a float: it cannot overflow
-    run_budget(samples, len(arm.actuators), args.trail).check(memory_limit(args))
     from hydromanip.physics.trajectory import Circle, Task
     from hydromanip.studies.checks import check_result
     from hydromanip.studies.pipeline import analyse_circle
@@ -73,6 +69,10 @@ def analyse(args: argparse.Namespace):
         laps=args.laps,
         rate=args.rate,
     )
+    from hydromanip.studies.budget import run_budget
+
+    samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
+    run_budget(samples, len(arm.actuators), args.trail).check(memory_limit(args))
     placement = None
     if center is None:
         placement = place_circle(arm, circle, task, radius=radius)
