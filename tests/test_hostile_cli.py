@@ -429,7 +429,8 @@ def test_sigterm_at_random_moments_of_a_run_exits_143_and_leaves_nothing(tmp_pat
             assert (out / "summary.json").is_file()
             continue
         assert code == 143, (delay, stderr)
-        assert stderr == "hydromanip: terminated by SIGTERM; earlier results are unchanged\n"
+        want = "hydromanip: terminated by SIGTERM; earlier results are unchanged\n"
+        assert stderr == want, (delay, stderr)
         assert not out.exists()
     assert 143 in codes  # at least one signal came while it ran
 
