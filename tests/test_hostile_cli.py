@@ -207,14 +207,17 @@ def test_budget_is_linear_in_the_work_and_refuses_above_the_limit():
 
 
 def test_the_run_estimate_bounds_the_measured_peak_memory(tmp_path):
-    """The estimate is an upper bound: a run of 24000 samples measured (its process and the
-    figure processes, peak resident set) stays below run_budget of it."""
+    """The estimate is an upper bound: a run of 24000 samples measured (the peak resident set
+    of its process, and twice the largest of its children's for the two figure processes)
+    stays below run_budget of it."""
     argv = ["run", "--rate", "3000", "--no-viewer", "--quiet", "--out", str(tmp_path)]
     code = (
         "import resource, sys\n"
         "from hydromanip.cli import main\n"
         f"rc = main({argv!r})\n"
-        "own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        # VmHWM, not ru_maxrss: Linux carries ru_maxrss over exec from the forked parent
+        "status = open('/proc/self/status').read().split('VmHWM:')[1]\n"
+        "own = int(status.split()[0])\n"
         "kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss\n"
         "print(rc, own * 1024, kids * 1024)\n"
     )
