@@ -9,16 +9,22 @@ from pathlib import Path
 from hydromanip.cli.common import (
     DEFAULT_OUT,
     add_arm_options,
+    add_budget_option,
     add_circle_options,
     add_path_options,
     add_task_options,
     add_viewer_options,
     load_arm,
     log_rate,
+    memory_limit,
     path_from_args,
     run_config,
 )
 from hydromanip.cli.view import scene, show
+
+#: The columns that may hold inf (the measures and determinants at a singular pose); NaN is
+#: never written.
+INFINITE_COLUMNS = ("mve_", "mfe_", "mpe_", "det_")
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
@@ -36,6 +42,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
         "written; Meshcat is never loaded)",
     )
     add_viewer_options(p)
+    add_budget_option(p)
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument(
         "--format",
@@ -77,6 +84,10 @@ def analyse(args: argparse.Namespace):
         laps=args.laps,
         rate=args.rate,
     )
+    from hydromanip.studies.budget import run_budget
+
+    samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
+    run_budget(samples, len(arm.actuators), args.trail).check(memory_limit(args))
     placement = None
     if center is None:
         placement = place_circle(arm, circle, task, radius=radius)
@@ -114,8 +125,9 @@ def run(args: argparse.Namespace) -> int:
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
     ellipsoids.html); see README.md."""
     from hydromanip.cli._process import figure_pool
-    from hydromanip.io.output import check_writable, result_set, write_json
+    from hydromanip.io.output import check_values, check_writable, result_set, write_json
     from hydromanip.io.timeseries import timeseries_name, write_timeseries
+    from hydromanip.studies.summary import format_summary
     from hydromanip.viz import plots
 
     check_writable(args.out)  # fail before the long computation, creating nothing
@@ -124,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
     with figure_pool() as pool:
         result, summary = analyse(args)
         columns, table2 = result.columns(), summary["analysis"]["table2"]
+        check_values(columns, summary, INFINITE_COLUMNS)  # before the commit, as the text is
+        text = format_summary(summary)
         with result_set(out) as stage:  # all files or none: earlier results survive any failure
             built = []
 
@@ -143,8 +157,6 @@ def run(args: argparse.Namespace) -> int:
             )
         built = built[0]
     if not args.quiet:
-        from hydromanip.studies.summary import format_summary
-
-        print(format_summary(summary))
+        print(text)
         print(f"results written to {out}/")
     return show(args, out, built)
