@@ -285,7 +285,11 @@ def test_check_values_refuses_nan_anywhere_and_inf_outside_the_measures():
     with pytest.raises(OutputError, match="column F1 holds NaN or inf at 1 of 4 samples"):
         check_values({"t": t, "F1": [0, np.inf, 0, 0]}, infinite=("mve_",))
     with pytest.raises(OutputError, match=r"mve_condition \(and 1 more columns\)"):
-        check_values({"mve_condition": [np.nan] * 4, "x": [np.nan] * 4}, infinite=("mve_",))
+        check_values(
+            {"mve_condition": [np.nan, 1, 2, 3], "x": [1, np.nan, 2, 3]}, infinite=("mve_",)
+        )
+    # NaN at every sample: a quantity the drive does not have (the electric drive's pressures)
+    check_values({"t": t, "pA1": [np.nan] * 4}, infinite=("mve_",))
 
 
 @pytest.fixture(scope="module")

@@ -87,7 +87,8 @@ def analyse(args: argparse.Namespace):
     from hydromanip.studies.budget import run_budget
 
     samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
-    run_budget(samples, len(arm.actuators), args.trail).check(memory_limit(args))
+    trail = getattr(args, "trail", 0)  # reproduce reuses this analysis and draws no scene
+    run_budget(samples, len(arm.actuators), trail).check(memory_limit(args))
     placement = None
     if center is None:
         placement = place_circle(arm, circle, task, radius=radius)
