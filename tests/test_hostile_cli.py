@@ -480,3 +480,18 @@ def test_the_library_installs_no_signal_handler():
     before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
     assert main(["run", "--period", "-1"]) == 2  # the CLI restores what it changed
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+def test_a_joint_log_resampled_beyond_the_budget_is_refused_before_any_work(tmp_path, capsys):
+    """The budget covers logs as it covers circles: 2 s of log at 1e7 Hz is 2e7 samples."""
+    log = tmp_path / "log.csv"
+    t = np.arange(0.0, 2.0, 0.01)
+    q = np.column_stack([0 * t, -0.5 + 0 * t, 1.4 + 0 * t])
+    np.savetxt(log, np.column_stack([t, q]), delimiter=",", header="t,joint1,joint2,joint3",
+               comments="")  # fmt: skip
+    out = tmp_path / "out"
+    argv = ["run", "--joint-trajectory", str(log), "--rate", "1e7", "--no-viewer"]
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "path samples" in err and "above the limit" in err
+    assert not out.exists()

@@ -107,10 +107,18 @@ def analyse(args: argparse.Namespace):
 def _analyse_own(args, arm, config, task, own):
     """(result, summary) of a waypoint path or a joint log (README "Your own paths and logs")."""
     from hydromanip.physics.joint_motion import JointLog
+    from hydromanip.studies.budget import run_budget
     from hydromanip.studies.checks import check_result
     from hydromanip.studies.pipeline import analyse_circle, analyse_joint_log
     from hydromanip.studies.summary import summarise
 
+    if isinstance(own, JointLog):  # resampled at --rate if given, else as logged
+        rate = log_rate(args)
+        samples = len(own.t) if rate is None else (own.t[-1] - own.t[0]) * rate + 1
+    else:
+        samples = own.laps * float(own.samples_per_lap)
+    trail = getattr(args, "trail", 0)
+    run_budget(samples, len(arm.actuators), trail).check(memory_limit(args))
     if isinstance(own, JointLog):
         result = analyse_joint_log(arm, own, log_rate(args), args.power_pressure, task)
         source = {"joint_trajectory": own.source, "joint_units": args.joint_units}
