@@ -379,3 +379,71 @@ def memory_limit(args: argparse.Namespace) -> float:
 
     limit = getattr(args, "max_memory", None)
     return default_limit_mb() if limit is None else limit
+
+
+def search_template(args: argparse.Namespace):
+    """The box (--box, or None: the search's default) and the circle template of a placement
+    search (optimize, study): radius [m] -> the circle of the options without a centre. A
+    given --radius is checked at once (before the robot is loaded)."""
+    from hydromanip.physics.trajectory import Circle
+    from hydromanip.studies.optimize import Box
+
+    b = args.box
+    box = Box((b[0], b[2], b[4]), (b[1], b[3], b[5])) if b else None
+
+    def template(radius: float) -> Circle:
+        return Circle(
+            radius=radius,
+            normal=tuple(args.normal),
+            period=args.period,
+            laps=args.laps,
+            rate=args.rate,
+        )
+
+    if args.radius is not None:
+        template(args.radius)
+    return box, template
+
+
+def search_radius(args: argparse.Namespace, arm, config, task) -> float:
+    """The circle's radius [m]: --radius, else the actuators file's [task] radius, else a
+    default from the arm's reach (:func:`hydromanip.studies.placement.default_radius`)."""
+    from hydromanip.studies.placement import default_radius
+
+    radius = args.radius if args.radius is not None else config.task_radius
+    return default_radius(arm, task) if radius is None else radius
+
+
+def circle_of_options(args: argparse.Namespace, config):
+    """(circle, centre given, radius given) of the circle options (run, compare): the centre
+    and radius from the options, else the actuators file's [task], else the defaults (to be
+    placed by :func:`place_from_options`)."""
+    from hydromanip.physics.trajectory import Circle
+
+    center = tuple(args.center) if args.center else config.task_center
+    radius = args.radius if args.radius is not None else config.task_radius
+    circle = Circle(
+        center=center or Circle.center,
+        radius=radius if radius is not None else Circle.radius,
+        normal=tuple(args.normal),
+        period=args.period,
+        laps=args.laps,
+        rate=args.rate,
+    )
+    return circle, center is not None, radius is not None
+
+
+def place_from_options(arm, task, circle, center_given: bool, radius_given: bool):
+    """(circle, placement or None): without a centre, a feasible circle found in the arm's
+    workspace (:func:`hydromanip.studies.placement.place_circle`); without a radius, the
+    arm's default."""
+    from dataclasses import replace
+
+    from hydromanip.studies.placement import default_radius, place_circle
+
+    if not center_given:
+        placement = place_circle(arm, circle, task, radius=circle.radius if radius_given else None)
+        return placement.circle, placement
+    if not radius_given:
+        return replace(circle, radius=default_radius(arm, task)), None
+    return circle, None

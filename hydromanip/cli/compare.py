@@ -12,9 +12,11 @@ from hydromanip.cli.common import (
     add_circle_options,
     add_path_options,
     add_task_options,
+    circle_of_options,
     load_arm,
     log_rate,
     path_from_args,
+    place_from_options,
     run_config,
 )
 from hydromanip.errors import ConfigError
@@ -76,28 +78,6 @@ def _drive_specs(args: argparse.Namespace) -> list[tuple[str, object]]:
     return [(kind, files.get(kind)) for kind in kinds]
 
 
-def _circle(args: argparse.Namespace, arm, config, task):
-    """The circle of the options, as ``run`` places it (the file's [task], else searched)."""
-    from dataclasses import replace
-
-    from hydromanip.physics.trajectory import Circle
-    from hydromanip.studies.placement import default_radius, place_circle
-
-    center = tuple(args.center) if args.center else config.task_center
-    radius = args.radius if args.radius is not None else config.task_radius
-    circle = Circle(
-        center=center or Circle.center,
-        radius=radius if radius is not None else Circle.radius,
-        normal=tuple(args.normal),
-        period=args.period,
-        laps=args.laps,
-        rate=args.rate,
-    )
-    if center is None:
-        return place_circle(arm, circle, task, radius=radius).circle
-    return circle if radius is not None else replace(circle, radius=default_radius(arm, task))
-
-
 def compare(args: argparse.Namespace) -> int:
     """Analyse one circle under several drives; write compare.json and compare.png to --out
     and print the table (energy per lap [J] by drive and loss, Spearman rho of each measure
@@ -114,7 +94,8 @@ def compare(args: argparse.Namespace) -> int:
     task = Task(args.task_axes, args.length_scale)
     own, traj = path_from_args(args, arm), None
     if own is None:
-        path = _circle(args, arm, config, task)
+        path, *given = circle_of_options(args, config)
+        path, _ = place_from_options(arm, task, path, *given)
         run = run_config(args, arm, config, task, path, drives=[k for k, _ in specs])
     elif isinstance(own, JointLog):
         traj, path, _ = log_motion(arm, own, log_rate(args), task)

@@ -14,6 +14,8 @@ from hydromanip.cli.common import (
     load_arm,
     memory_limit,
     run_config,
+    search_radius,
+    search_template,
 )
 
 DEFAULT_OPTIMIZE_OUT = Path("results/optimize")
@@ -114,15 +116,13 @@ def optimize(args: argparse.Namespace) -> int:
 
     from hydromanip.io.optimize_files import write_outputs
     from hydromanip.io.output import check_writable, result_set
-    from hydromanip.physics.trajectory import Circle, Task
+    from hydromanip.physics.trajectory import Task
     from hydromanip.studies.optimize import (
         QUICK,
-        Box,
         SearchSettings,
         format_report,
         optimize_placement,
     )
-    from hydromanip.studies.placement import default_radius
     from hydromanip.viz.optimize_plots import write_optimize_figures
 
     # Bad numbers fail here, before the robot is loaded.
@@ -135,26 +135,11 @@ def optimize(args: argparse.Namespace) -> int:
         workers=args.workers if args.workers is not None else min(2, os.cpu_count() or 1),
         **{k: getattr(args, k) for k in effort if getattr(args, k) is not None},
     )
-    b = args.box
-    box = Box((b[0], b[2], b[4]), (b[1], b[3], b[5])) if b else None
-
-    def template(radius: float) -> Circle:
-        return Circle(
-            radius=radius,
-            normal=tuple(args.normal),
-            period=args.period,
-            laps=args.laps,
-            rate=args.rate,
-        )
-
-    if args.radius is not None:
-        template(args.radius)
+    box, template = search_template(args)  # a given --radius is checked before the robot loads
     task = Task(args.task_axes, args.length_scale)
     check_writable(args.out)
     arm, config = load_arm(args)
-    radius = args.radius if args.radius is not None else config.task_radius
-    if radius is None:
-        radius = default_radius(arm, task)
+    radius = search_radius(args, arm, config, task)
     # The run_circle.py options that reproduce the arm of a finalist (the circle's are added).
     cli_args = ["--robot", args.robot] if args.robot else []
     for pair in args.xacro_arg:

@@ -14,10 +14,12 @@ from hydromanip.cli.common import (
     add_path_options,
     add_task_options,
     add_viewer_options,
+    circle_of_options,
     load_arm,
     log_rate,
     memory_limit,
     path_from_args,
+    place_from_options,
     run_config,
 )
 from hydromanip.cli.view import scene, show
@@ -61,43 +63,26 @@ def add_options(p: argparse.ArgumentParser) -> None:
 
 def analyse(args: argparse.Namespace):
     """The ``run`` analysis of the options: (result, summary)."""
-    from dataclasses import replace
-
     arm, config = load_arm(args)
-    from hydromanip.physics.trajectory import Circle, Task
+    from hydromanip.physics.trajectory import Task
     from hydromanip.studies.checks import check_result
     from hydromanip.studies.pipeline import analyse_circle
-    from hydromanip.studies.placement import default_radius, place_circle
     from hydromanip.studies.summary import summarise
 
     task = Task(args.task_axes, args.length_scale)
     own = path_from_args(args, arm)
     if own is not None:
         return _analyse_own(args, arm, config, task, own)
-    center = tuple(args.center) if args.center else config.task_center
-    radius = args.radius if args.radius is not None else config.task_radius
-    circle = Circle(
-        center=center or Circle.center,
-        radius=radius if radius is not None else Circle.radius,
-        normal=tuple(args.normal),
-        period=args.period,
-        laps=args.laps,
-        rate=args.rate,
-    )
+    circle, center_given, radius_given = circle_of_options(args, config)
     from hydromanip.studies.budget import run_budget
 
     samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
     trail = getattr(args, "trail", 0)  # reproduce reuses this analysis and draws no scene
     run_budget(samples, len(arm.actuators), trail).check(memory_limit(args))
-    placement = None
-    if center is None:
-        placement = place_circle(arm, circle, task, radius=radius)
-        circle = placement.circle
-        if not args.quiet:
-            c = ", ".join(f"{v:.3f}" for v in circle.center)
-            print(f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
-    elif radius is None:
-        circle = replace(circle, radius=default_radius(arm, task))
+    circle, placement = place_from_options(arm, task, circle, center_given, radius_given)
+    if placement is not None and not args.quiet:
+        c = ", ".join(f"{v:.3f}" for v in circle.center)
+        print(f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
     result = analyse_circle(arm, circle, args.power_pressure, task)
     check_result(result, strict=args.strict)
     placed = placement.as_dict() if placement else None

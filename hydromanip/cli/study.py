@@ -12,6 +12,8 @@ from hydromanip.cli.common import (
     add_task_options,
     load_arm,
     run_config,
+    search_radius,
+    search_template,
 )
 
 DEFAULT_STUDY_OUT = Path("results/study")
@@ -86,9 +88,7 @@ def study(args: argparse.Namespace) -> int:
 
     from hydromanip.io.output import check_writable, result_set
     from hydromanip.io.study_files import write_study
-    from hydromanip.physics.trajectory import Circle, Task
-    from hydromanip.studies.optimize import Box
-    from hydromanip.studies.placement import default_radius
+    from hydromanip.physics.trajectory import Task
     from hydromanip.studies.study import StudySettings, format_table, run_study
     from hydromanip.viz.study_plots import write_study_figures
 
@@ -103,26 +103,11 @@ def study(args: argparse.Namespace) -> int:
         drives=tuple(args.drives),
         workers=args.workers if args.workers is not None else min(2, os.cpu_count() or 1),
     )
-    b = args.box
-    box = Box((b[0], b[2], b[4]), (b[1], b[3], b[5])) if b else None
-
-    def template(radius: float) -> Circle:
-        return Circle(
-            radius=radius,
-            normal=tuple(args.normal),
-            period=args.period,
-            laps=args.laps,
-            rate=args.rate,
-        )
-
-    if args.radius is not None:
-        template(args.radius)
+    box, template = search_template(args)  # a given --radius is checked before the robot loads
     task = Task(args.task_axes, args.length_scale)
     check_writable(args.out)
     arm, config = load_arm(args)
-    radius = args.radius if args.radius is not None else config.task_radius
-    if radius is None:
-        radius = default_radius(arm, task)
+    radius = search_radius(args, arm, config, task)
     config = run_config(args, arm, config, task)
     result = run_study(arm, template(radius), task, settings, box, config, progress=not args.quiet)
     with result_set(args.out) as stage:  # all files or none
