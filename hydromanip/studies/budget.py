@@ -36,9 +36,11 @@ MAP_BYTES_PER_CONFIGURATION = 64
 MAP_SECONDS_PER_CONFIGURATION = 2e-6
 #: Bytes kept per optimize evaluation (its candidate's measures, margins and energies).
 OPTIMIZE_BYTES_PER_EVALUATION = 4_000
-#: Fixed cost of a command (the interpreter, numpy, Pinocchio; matplotlib in each of the two
-#: figure processes): ~140 MB + 2 x 90 MB measured for ``run``, counted in the estimate.
-BASE_BYTES = 384 * 2**20
+#: Fixed cost of a command (the interpreter, numpy, scipy, Pinocchio, pyarrow; matplotlib in
+#: each of the two figure processes): ~250 MB + 2 x 150-185 MB measured for ``run`` at 24000
+#: samples (a forked process's resident set counts the pages it shares with the command, so
+#: the sum over-counts: an upper bound, as the budget should be).
+BASE_BYTES = 768 * 2**20
 #: The default limit: half the machine's memory, at most this [MiB].
 DEFAULT_LIMIT_MB = 4096
 
