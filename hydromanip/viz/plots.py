@@ -628,8 +628,10 @@ def draw_all(
         if meanwhile is not None:
             meanwhile()
         return results
-    futures = [executor.submit(draw, *job) for job in jobs]
-    try:
+    futures = []
+    try:  # an interrupt while submitting still waits for the figures already started
+        for job in jobs:
+            futures.append(executor.submit(draw, *job))
         if meanwhile is not None:
             meanwhile()
         return [future.result() for future in futures]
