@@ -146,9 +146,18 @@ def run(args: argparse.Namespace) -> int:
                     write_measured_pressures(stage / "figures", columns, result.measured, joints)
                 built.append(scene(args, stage, result))
 
-            plots.write_figures(
-                columns, stage / "figures", table2=table2, executor=pool, meanwhile=write_the_rest
-            )
+            try:
+                plots.write_figures(
+                    columns,
+                    stage / "figures",
+                    table2=table2,
+                    executor=pool,
+                    meanwhile=write_the_rest,
+                )
+            except BaseException:  # Ctrl-C, an error: no figure process may write into the
+                if pool is not None:  # staging folder once it is removed, so end them first
+                    pool.shutdown(wait=True, cancel_futures=True)
+                raise
         built = built[0]
     if not args.quiet:
         print(text)
