@@ -30,11 +30,13 @@ def snapshot():
     import numpy as np
 
     def children():
-        return sorted(
-            int(pid)
-            for task in os.listdir("/proc/self/task")
-            for pid in open(f"/proc/self/task/{task}/children").read().split()
-        )
+        pids = []
+        for task in os.listdir("/proc/self/task"):
+            try:  # a thread that ended since the listing has no children left
+                pids += open(f"/proc/self/task/{task}/children").read().split()
+            except FileNotFoundError:
+                pass
+        return sorted(int(pid) for pid in pids)
 
     umask = os.umask(0o022)  # reading the umask means setting it: put it back at once
     os.umask(umask)

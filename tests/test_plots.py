@@ -285,12 +285,15 @@ def pngs(directory: Path) -> dict[str, bytes]:
 
 
 def children() -> set[int]:
-    """The pids of this process's children (Linux: /proc/self/task/*/children)."""
-    return {
-        int(pid)
-        for task in Path("/proc/self/task").iterdir()
-        for pid in (task / "children").read_text().split()
-    }
+    """The pids of this process's children (Linux: /proc/self/task/*/children); a thread that
+    ends between the listing and the read has no children left to report."""
+    pids = set()
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            pids |= {int(pid) for pid in (task / "children").read_text().split()}
+        except FileNotFoundError:
+            continue
+    return pids
 
 
 def fork_pool(workers: int = 2) -> ProcessPoolExecutor:
