@@ -49,6 +49,10 @@ from hydromanip.physics.trajectory import Circle, track  # noqa: E402
 from hydromanip.studies import correlation as analysis  # noqa: E402
 from hydromanip.studies import pipeline  # noqa: E402
 
+#: The environment variables that change how this process gets memory: glibc's malloc
+#: tunables and numpy's huge-page advice (README, "Speed": repeated analyses in one process).
+MEMORY_SETTINGS = ("GLIBC_TUNABLES", "NUMPY_MADVISE_HUGEPAGE")
+
 STAGES = ("trajectory", "kinematics", "dynamics", "hydraulics", "measures", "analysis")
 
 
@@ -92,6 +96,7 @@ def machine() -> dict:
         "versions": versions,
         "threads_rnea": int(os.environ.get("HYDROMANIP_THREADS", os.cpu_count() or 1)),
         "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
+        "memory_settings": {k: os.environ[k] for k in MEMORY_SETTINGS if k in os.environ},
     }
 
 
@@ -231,6 +236,80 @@ def shell_timing(cmd: list[str], repeats: int) -> dict:
     return {"seconds": float(np.median(times)), "runs": times}
 
 
+def run_command(extra: list[str], repeats: int) -> dict:
+    """Median wall time [s] of ``run_circle.py --no-viewer`` with ``extra`` options (every
+    file written), its samples (the rows of timeseries.csv) and the size of its standalone
+    page [bytes]."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "scripts/run_circle.py", "--no-viewer", "--quiet", "--out", tmp]
+        out = shell_timing([*cmd, *extra], repeats)
+        summary = json.loads((Path(tmp) / "summary.json").read_text())
+        out["samples"] = int(summary["samples"])
+        out["page_bytes"] = (Path(tmp) / "ellipsoids.html").stat().st_size
+    return out
+
+
+def command_costs(repeats: int, quick: bool) -> dict:
+    """The whole command as a user meets it: the default circle (2 laps, 4000 samples), a
+    long run (50 laps, 10^5 samples; 10 laps with ``--quick``) and, from the two, the cost of
+    each extra sample end to end; the standalone page of the paper's arm and of ur5."""
+    laps = 10 if quick else 50
+    short, long = run_command([], repeats), run_command(["--laps", str(laps)], repeats)
+    per_sample = (long["seconds"] - short["seconds"]) / (long["samples"] - short["samples"])
+    ur5 = run_command(["--robot", "ur5"], 1)
+    print(f"run_circle.py --no-viewer (default circle): {short['seconds']:.2f} s wall")
+    print(
+        f"run_circle.py --no-viewer --laps {laps} ({long['samples']} samples): "
+        f"{long['seconds']:.2f} s wall, {1e6 * per_sample:.1f} us per extra sample end to end"
+    )
+    print(
+        f"standalone page: paper's arm {short['page_bytes'] / 1e6:.2f} MB, "
+        f"ur5 {ur5['page_bytes'] / 1e6:.2f} MB"
+    )
+    return short | {"long": long, "us_per_extra_sample": 1e6 * per_sample, "ur5": ur5}
+
+
+FRESH_SNIPPET = """
+import dataclasses, json, sys, time
+import numpy as np
+from hydromanip.model.actuators import load_actuators
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.physics.trajectory import Circle, track
+from hydromanip.studies import pipeline
+arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+circle = Circle(laps=1)
+lap = track(arm, circle)
+pipeline.analyse_trajectory(arm, circle, lap)  # imports and first-call costs, small
+n = int(sys.argv[1])
+idx = np.arange(n) % len(lap.t)
+fields = {k: getattr(lap, k)[idx] for k in ("q", "dq", "ddq", "x_ref", "dx_ref")}
+traj = dataclasses.replace(lap, t=np.arange(n) / circle.rate, damped=None, **fields)
+t = time.perf_counter(); pipeline.analyse_trajectory(arm, circle, traj)
+print(json.dumps({"seconds": time.perf_counter() - t}))
+"""
+
+
+def fresh_process_rates(sizes: list[int]) -> dict:
+    """Samples per second of one whole analysis, the first of its size in a fresh process
+    (every array of the result is fresh memory, as in a command's single run), median of 3."""
+    rates = {}
+    for n in sizes:
+        runs = []
+        for _ in range(3):
+            res = subprocess.run(
+                [sys.executable, "-c", FRESH_SNIPPET, str(n)],
+                check=True,
+                capture_output=True,
+                text=True,
+                cwd=ROOT,
+            )
+            runs.append(json.loads(res.stdout.strip().splitlines()[-1])["seconds"])
+        rates[str(n)] = n / float(np.median(runs))
+        print(f"whole analysis, first call in a fresh process, N={n}: {fmt_rate(rates[str(n)])}/s")
+    return rates
+
+
 MAP_SNIPPET = """
 import sys, time, json
 from hydromanip.model.actuators import load_actuators
@@ -287,6 +366,11 @@ def main(argv=None) -> int:
     p.add_argument("--no-map", action="store_true", help="skip hydromanip map timings")
     p.add_argument("--no-cli", action="store_true", help="skip the run_circle.py timing")
     p.add_argument("--quick", action="store_true", help="sizes 1e3,1e4; 2 repeats; small maps")
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="also time one whole analysis per size in a fresh process (fresh memory)",
+    )
     args = p.parse_args(argv)
     if args.quick:
         args.sizes, args.repeats = "1e3,1e4", 2
@@ -297,6 +381,8 @@ def main(argv=None) -> int:
         f"{' '.join(map(str, info['load_average_at_start']))} (other work slows every row)"
     )
     print("versions: " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()))
+    settings = " ".join(f"{k}={v}" for k, v in info["memory_settings"].items())
+    print(f"memory settings: {settings or 'the defaults (glibc, numpy)'}")
     arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
     base_circle = Circle()
 
@@ -430,13 +516,9 @@ def main(argv=None) -> int:
         print(f"hydromanip map ({n_cmd}, files included): {maps['command']['seconds']:.2f} s wall")
         report["map"] = maps
     if not args.no_cli:
-        with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "scripts/run_circle.py", "--no-viewer", "--quiet", "--out", tmp]
-            report["run_circle"] = shell_timing(cmd, min(3, args.repeats))
-        print(
-            f"run_circle.py --no-viewer (default circle): "
-            f"{report['run_circle']['seconds']:.2f} s wall"
-        )
+        report["run_circle"] = command_costs(min(3, args.repeats), args.quick)
+    if args.fresh:
+        report["fresh_process"] = fresh_process_rates(sizes)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=2) + "\n")
