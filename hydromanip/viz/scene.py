@@ -1292,7 +1292,9 @@ def page_pieces(commands: list[dict]) -> tuple[list[bytes], list[list[int]]]:
     lists = []
     for command in commands:
         meshes: list[bytes] = []
-        marked = _mark_meshes(command, meshes)
+        # meshes come with objects; the other commands (the animation's long keyframe lists
+        # among them) are packed as they are
+        marked = _mark_meshes(command, meshes) if command.get("type") == "set_object" else command
         packed = pack(marked)
         parts = []
         for k, mesh in enumerate(meshes):
