@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import functools
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,10 +92,11 @@ _POSTURE_GAIN = 5.0
 _WARMUP_LAPS, _PERIODIC_TOL = 30, 1e-10
 
 
-def _well_conditioned(lu: np.ndarray) -> np.ndarray:
-    """Where the LU factors ``lu`` (..., n, n) of LAPACK getrf (partial pivoting) pass the rate
-    solver's test: the last pivot above _DAMP_BELOW times the first."""
-    return np.abs(lu[..., -1, -1]) > _DAMP_BELOW * np.abs(lu[..., 0, 0])
+def _well_conditioned(first, last):
+    """Where the first and last pivots of a partial-pivoting LU of J (LAPACK getrf's, or
+    :func:`_lu_pivots`) pass the rate solver's test: the last above _DAMP_BELOW times the
+    first."""
+    return np.abs(last) > _DAMP_BELOW * np.abs(first)
 
 
 class _RateSolver:
@@ -124,7 +124,7 @@ class _RateSolver:
         m, n = J.shape
         if m == n:
             lu, _, x, info = self._gesv(J, b)
-            if info == 0 and _well_conditioned(lu):
+            if info == 0 and _well_conditioned(lu[0, 0], lu[-1, -1]):
                 self.damped = False
                 return x
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
@@ -393,19 +393,18 @@ def _step_nodes(n_lap: int, per_step: int) -> np.ndarray:
     return (np.arange(M + 1) * n_lap + M // 2) // M
 
 
-def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate: float):
-    """q at every sample from q and dq at the step ends (``Qn``, ``dQn``: laps x M + 1 rows),
-    by the cubic Hermite interpolant of each step (exact at the step ends)."""
-    M, n_lap = len(nodes) - 1, int(nodes[-1])
-    k = np.arange(n_lap)
-    seg = np.searchsorted(nodes, k, side="right") - 1
-    length = np.diff(nodes)[seg]
+def _hermite(nodes: np.ndarray, Qn: np.ndarray, dQn: np.ndarray, rate: float, n: int):
+    """q at the samples 0 .. n - 1 from q and dq at the step ends (``Qn``, ``dQn``; ``nodes``:
+    the step ends of the whole run, increasing, in units of the sample interval, not
+    necessarily whole), by the cubic Hermite interpolant of each step (exact at the step
+    ends)."""
+    k = np.arange(n)
+    seg = np.clip(np.searchsorted(nodes, k, side="right") - 1, 0, len(nodes) - 2)
+    length = nodes[seg + 1] - nodes[seg]
     th = ((k - nodes[seg]) / length)[:, None]
     H = (length / rate)[:, None]
     h00, h10 = (1 + 2 * th) * (1 - th) ** 2, th * (1 - th) ** 2 * H
     h01, h11 = th**2 * (3 - 2 * th), th**2 * (th - 1) * H
-    seg = (np.arange(laps)[:, None] * M + seg).ravel()
-    h00, h10, h01, h11 = (np.tile(c, (laps, 1)) for c in (h00, h10, h01, h11))
     return h00 * Qn[seg] + h10 * dQn[seg] + h01 * Qn[seg + 1] + h11 * dQn[seg + 1]
 
 
@@ -413,21 +412,32 @@ def _hermite(nodes: np.ndarray, laps: int, Qn: np.ndarray, dQn: np.ndarray, rate
 _CHUNK = 16384
 
 
-def _lu_factors(J: np.ndarray) -> np.ndarray:
-    """LU factors (m, n, n) of each J (m, n, n) by LAPACK getrf (scipy.linalg.lu_factor); an
-    exactly singular J gives a zero pivot, which the conditioning test rejects."""
-    from scipy.linalg import LinAlgWarning, lu_factor
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", LinAlgWarning)  # singular ones: rejected, not solved
-        return lu_factor(J, check_finite=False)[0]
+def _lu_pivots(J: np.ndarray) -> np.ndarray:
+    """The pivots u_11 .. u_nn (m, n) of the partial-pivoting LU of each J (m, n, n), the
+    elimination of LAPACK getf2 (each column's pivot the first entry of largest magnitude, a
+    zero pivot left in place) on all m at once, the batch on the last axis. scipy's
+    ``lu_factor`` gives the same pivots but loops over the batch in Python (~14 us a matrix,
+    against ~0.5 here)."""
+    A = np.array(np.moveaxis(J, 0, -1), dtype=float)  # (n, n, m)
+    n = A.shape[0]
+    for k in range(n):
+        p = k + np.argmax(np.abs(A[k:, k]), axis=0)
+        for r in range(k + 1, n):  # swap rows k and r where r is the pivot row
+            swap, row_k = p == r, A[k].copy()
+            A[k] = np.where(swap, A[r], row_k)
+            A[r] = np.where(swap, row_k, A[r])
+        piv = A[k, k]
+        scale = np.where(piv != 0, A[k + 1 :, k] / np.where(piv != 0, piv, 1.0), 0.0)
+        A[k + 1 :, k + 1 :] -= scale[:, None] * A[k, None, k + 1 :]
+    return np.stack([A[k, k] for k in range(n)], axis=1)
 
 
 def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, ddQ, err):
     """The rate law and its derivative at all samples at once, for a square position task:
     dq = J^-1 (c - k x) (c = dx_ref + k x_ref), ddq = J^-1 (ddx_ref + k (dx_ref - J dq) - dJ dq),
-    x, J and dJ dq from :mod:`hydromanip.physics.batch`, the conditioning test on LAPACK's LU
-    factors (the per-step solver's pivots), the solves by numpy's batched LAPACK gesv. Fills
+    x, J and dJ dq from :mod:`hydromanip.physics.batch`, the conditioning test on the LU
+    pivots (:func:`_lu_pivots`: the per-step solver's, LAPACK's), the solves by numpy's batched
+    LAPACK gesv. Fills
     ``err`` everywhere and ``dQ``, ``ddQ`` where J passes the test; returns that mask (the
     rest need the damped solve)."""
     model, fid = arm.model, arm.robot.ee_id
@@ -444,7 +454,8 @@ def _rates_batch(arm, chain, Q, rows, gain, x_ref, c_ref, vel_ref, acc_ref, dQ, 
                 J[:, i, c] = as_array(col[r], n)
         x = np.stack([as_array(xs[r], n) for r in rows], axis=1)
         err[sl] = np.linalg.norm(x - x_ref[sl], axis=1)
-        good = ok[sl] = _well_conditioned(_lu_factors(J))
+        piv = _lu_pivots(J)
+        good = ok[sl] = _well_conditioned(piv[:, 0], piv[:, -1])
         Jg = J[good]
         dq = np.zeros((n, nv))
         dq[good] = np.linalg.solve(Jg, (c_ref[sl] - gain * x)[good][..., None])[..., 0]
@@ -468,6 +479,71 @@ def _first_singular(arm: Arm, Q: np.ndarray, task: Task, damped: np.ndarray) -> 
     return int(np.argmax(bad)) if bad.any() else None
 
 
+#: The seed of the exact inverse kinematics: RK4 steps no longer than 1 / gain (h k <= 1, well
+#: inside RK4's stability interval h k < 2.78 of the feedback's decay) nor than the spacing of
+#: this many probe points of the path (the circle: period / 64; a waypoint path: half its
+#: shortest waypoint interval).
+_SEED_PROBES = 64
+#: Newton on every sample: iterations at most, the distance [m] it iterates to (rounding of
+#: x) and the distance every sample must reach for the result to be taken.
+_NEWTON_ITERATIONS, _NEWTON_TOL, _NEWTON_ACCEPT = 8, 1e-14, 1e-12
+#: Largest change of a joint [rad or m] from its seed: any more and the solution found may
+#: lie on another branch of the inverse kinematics (the seed's own error is ~1e-5 rad).
+_BRANCH_TOL = 1e-3
+
+
+def _coarse_nodes(path: Path, gain: float, fine: np.ndarray) -> np.ndarray:
+    """A lap's step ends [sample intervals] of the seed pass of the exact inverse kinematics:
+    equal steps no longer than 1 / gain nor than the path's probe spacing (see
+    _SEED_PROBES); ``fine`` (the RK4 step ends of the step rule) where those are fewer."""
+    times = np.append(path.probe_times(_SEED_PROBES), path.period)
+    longest = min(1.0 / gain if gain > 0 else math.inf, float(np.diff(times).min()))
+    steps = math.ceil(path.period / longest * (1 - 1e-12))
+    if steps >= len(fine) - 1:
+        return fine
+    return np.arange(steps + 1) * (path.samples_per_lap / steps)
+
+
+def _exact_ik(arm: Arm, seed: np.ndarray, target: np.ndarray, pos: list[int], progress: bool):
+    """The inverse kinematics of every sample, x(q) = ``target`` on the position rows ``pos``
+    of a square task: batched Gauss-Newton (:func:`hydromanip.physics.ik.solve_position`,
+    joint limits aside, as the tracker) from the ``seed`` (the coarse RK4 pass's dense
+    output), in chunks. Returns None (the caller then integrates at the fine step) unless
+    every sample comes within _NEWTON_ACCEPT of its target and within _BRANCH_TOL of its
+    seed (the branch the integration followed)."""
+    free = np.full(arm.model.nv, np.inf)
+    Q = np.empty_like(seed)
+    with _progress(len(seed), "tracking (inverse kinematics)", progress, unit=" sample") as bar:
+        for sl in chunks(len(seed), _CHUNK):
+            sol = solve_position(
+                arm,
+                target[sl],
+                seed[sl],
+                pos,
+                lower=-free,
+                upper=free,
+                iterations=_NEWTON_ITERATIONS,
+                tol=_NEWTON_TOL,
+            )
+            if sol.distance.max() > _NEWTON_ACCEPT or np.abs(sol.q - seed[sl]).max() > _BRANCH_TOL:
+                return None
+            Q[sl] = sol.q
+            bar.update(sl.stop - sl.start)
+    return Q
+
+
+def _inside(arm: Arm, Q: np.ndarray) -> bool:
+    """True if every configuration of ``Q`` lies within the joint limits."""
+    return bool(np.all((arm.lower <= Q) & (arm.upper >= Q)))
+
+
+def _progress(total: int, desc: str, enabled: bool, unit: str = " step"):
+    """A tqdm bar on stderr, shown once the work has taken 2 s."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, delay=2.0, leave=False)
+
+
 def track(
     arm: Arm,
     path: Path,
@@ -476,6 +552,8 @@ def track(
     q0: np.ndarray | None = None,
     *,
     per_step: int | None = None,
+    polish: bool = True,
+    progress: bool = False,
 ) -> JointTrajectory:
     """Follow ``path`` (a :class:`hydromanip.physics.paths.Path`: the circle, a waypoint
     spline) by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
@@ -533,14 +611,23 @@ def track(
     N, n_lap = len(t), path.samples_per_lap
     if per_step is None or not _vector_space(arm):
         per_step = samples_per_step(arm, path)
-    nodes = _step_nodes(n_lap, max(1, int(per_step)))
-    M = len(nodes) - 1
-    if q0 is None:
-        q0 = check_reachable(arm, path, task.rows)
-    q = np.asarray(q0, float)
+    fine_nodes = _step_nodes(n_lap, max(1, int(per_step))).astype(float)
     redundant = m < model.nv
     ee, solve = _EndEffector(arm), _RateSolver(arm, redundant)
-    R0 = ee(q)[1].copy()
+    chain = chain_of(arm)
+    square_position = chain is not None and not redundant and max(task.rows) < 3
+    exact = polish and square_position and _vector_space(arm)
+    start_only = False
+    if q0 is None and exact:
+        # the start's inverse kinematics only: the rest of the path is checked on the exact
+        # solution (inside the joint limits everywhere: what check_reachable would find)
+        dist, q_start = _closest(arm, path.reference(0.0)[0][0], task.rows, limited=True)
+        if dist < 1e-9:
+            q0, start_only = q_start, True
+    if q0 is None:
+        q0 = check_reachable(arm, path, task.rows)
+    q0 = np.asarray(q0, float)
+    R0 = ee(q0)[1].copy()
     # The reference at every sample and the one after the last, once.
     full = path.reference(np.arange(N + 1) / path.rate)
     has_ang = len(ang_rows_list) > 0
@@ -550,10 +637,6 @@ def track(
         known before x."""
         return ref[1][:, pos_rows] + gain * ref[0][:, pos_rows]
 
-    # ... and at the step ends and midpoints of a lap (the laps repeat it).
-    cn = list(feed(path.reference(nodes / path.rate)))
-    cm = list(feed(path.reference((nodes[:-1] + nodes[1:]) / (2 * path.rate))))
-    H = (np.diff(nodes) / path.rate).tolist()
     # q + v where q is a plain vector (as fast as pin.integrate, and exact), else integrate
     advance = np.add if _vector_space(arm) else functools.partial(pin.integrate, model)
 
@@ -572,41 +655,69 @@ def track(
         J = J6[rows] * w[:, None] if has_ang else J6[rows]
         return solve(J, rhs(x, R, c), solve.posture(qk) if redundant else None)
 
-    def step(j, q):
-        """(q after step j of a lap, dq at its start)."""
-        h = H[j]
-        k1 = f(cn[j], q)
-        k2 = f(cm[j], advance(q, (h / 2) * k1))
-        k3 = f(cm[j], advance(q, (h / 2) * k2))
-        k4 = f(cn[j + 1], advance(q, h * k3))
-        return advance(q, (h / 6) * (k1 + k4 + 2 * (k2 + k3))), k1
+    def integrate(lap_nodes: np.ndarray, laps: int = path.laps) -> np.ndarray:
+        """q at every sample of ``laps`` laps: RK4 steps between ``lap_nodes`` (a lap's step
+        ends, in sample intervals), the cubic Hermite dense output between them."""
+        M, tn = len(lap_nodes) - 1, lap_nodes / path.rate
+        cn = feed(path.reference(tn))  # the feedforward at the step ends and midpoints
+        cm = feed(path.reference((tn[:-1] + tn[1:]) / 2))
+        H = np.diff(tn)
 
-    if redundant:
-        # A redundant arm's null-space posture settles over unrecorded laps (until a lap
-        # changes q by less than _PERIODIC_TOL, at most _WARMUP_LAPS), so the recorded laps
-        # are periodic and the net mechanical work over them vanishes.
-        for _ in range(_WARMUP_LAPS):
-            start = q
-            for j in range(M):
-                q = step(j, q)[0]
-            if np.max(np.abs(q - start)) < _PERIODIC_TOL:
-                break
-    Qn, dQn = np.empty((path.laps * M + 1, model.nq)), np.empty((path.laps * M + 1, model.nv))
-    for lap in range(path.laps):
-        for j in range(M):
-            Qn[lap * M + j] = q
-            q, dQn[lap * M + j] = step(j, q)
-    Qn[-1], dQn[-1] = q, f(cn[M], q)
-    Q = Qn[:-1] if n_lap == M else _hermite(nodes, path.laps, Qn, dQn, path.rate)
+        def step(j, q):
+            """(q after step j of a lap, dq at its start)."""
+            h = H[j]
+            k1 = f(cn[j], q)
+            k2 = f(cm[j], advance(q, (h / 2) * k1))
+            k3 = f(cm[j], advance(q, (h / 2) * k2))
+            k4 = f(cn[j + 1], advance(q, h * k3))
+            return advance(q, (h / 6) * (k1 + k4 + 2 * (k2 + k3))), k1
+
+        q = q0
+        if redundant:
+            # A redundant arm's null-space posture settles over unrecorded laps (until a lap
+            # changes q by less than _PERIODIC_TOL, at most _WARMUP_LAPS), so the recorded
+            # laps are periodic and the net mechanical work over them vanishes.
+            with _progress(_WARMUP_LAPS * M, "tracking (settling the posture)", progress) as bar:
+                for _ in range(_WARMUP_LAPS):
+                    start = q
+                    for j in range(M):
+                        q = step(j, q)[0]
+                    bar.update(M)
+                    if np.max(np.abs(q - start)) < _PERIODIC_TOL:
+                        break
+        Qn, dQn = np.empty((laps * M + 1, model.nq)), np.empty((laps * M + 1, model.nv))
+        with _progress(laps * M, "tracking", progress) as bar:
+            for lap in range(laps):
+                for j in range(M):
+                    Qn[lap * M + j] = q
+                    q, dQn[lap * M + j] = step(j, q)
+                bar.update(M)
+        Qn[-1], dQn[-1] = q, f(cn[M], q)
+        if np.array_equal(lap_nodes, np.arange(n_lap + 1)):
+            return Qn[:-1]
+        nodes = (np.arange(laps)[:, None] * n_lap + lap_nodes[:-1]).ravel()
+        return _hermite(np.append(nodes, laps * n_lap), Qn, dQn, path.rate, laps * n_lap)
+
+    x_ref, dx_ref, ddx_ref = full[0][:N], full[1][:N], full[2][:N]
+    Q = None
+    if exact:
+        # seeds from a coarse RK4 pass (one lap of a periodic path: the laps repeat it)
+        pos = list(task.rows)
+        laps = 1 if path.periodic else path.laps
+        seed = integrate(_coarse_nodes(path, gain, fine_nodes), laps)
+        seed = np.tile(seed, (path.laps // laps, 1))[:N]
+        Q = _exact_ik(arm, seed, x_ref[:, pos], pos, progress)
+        if Q is not None and start_only and not _inside(arm, Q):
+            Q, q0 = None, check_reachable(arm, path, task.rows)  # today's start, today's path
+    if Q is None:
+        Q = integrate(fine_nodes)
     dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
     err, damped = np.empty(N), np.zeros(N, dtype=bool)
-    x_ref, dx_ref, ddx_ref = full[0][:N], full[1][:N], full[2][:N]
     vel_ref, acc_ref = np.zeros((N, m)), np.zeros((N, m))
     vel_ref[:, lin], acc_ref[:, lin] = dx_ref[:, pos_rows], ddx_ref[:, pos_rows]
     c_ref = feed(full)
     per_sample = np.ones(N, dtype=bool)
-    chain = chain_of(arm)
-    if chain is not None and not redundant and not has_ang:
+    if square_position:
         pos = list(task.rows)
         per_sample = ~_rates_batch(
             arm, chain, Q, pos, gain, x_ref[:, pos], c_ref, vel_ref, acc_ref, dQ, ddQ, err
