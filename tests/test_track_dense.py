@@ -43,13 +43,15 @@ def q0(arm):
 
 @pytest.fixture(scope="module")
 def dense(arm, q0):
-    return track(arm, BENCH, q0=q0)
+    """RK4 with dense output (the fallback of the exact inverse kinematics, and the path of
+    redundant arms and orientation rows)."""
+    return track(arm, BENCH, q0=q0, polish=False)
 
 
 @pytest.fixture(scope="module")
 def fine(arm, q0):
     """The same problem, RK4 at every sample (the behaviour before dense output)."""
-    return track(arm, BENCH, q0=q0, per_step=1)
+    return track(arm, BENCH, q0=q0, per_step=1, polish=False)
 
 
 def _column(values, n):
@@ -123,7 +125,7 @@ def test_step_rule():
 def test_dense_output_at_the_step_ends_is_rk4_at_the_step_rate(arm, q0, dense):
     # RK4 at 500 Hz (a step per sample) visits the same states: the same steps from the same
     # q0, references at the same times (k/500 s against 5k/2500 s: equal up to an ulp)
-    coarse = track(arm, Circle(laps=1, rate=500.0), q0=q0)
+    coarse = track(arm, Circle(laps=1, rate=500.0), q0=q0, polish=False)
     np.testing.assert_allclose(dense.q[::5], coarse.q, rtol=0, atol=1e-14)
 
 
@@ -148,7 +150,7 @@ def test_dense_output_equals_per_sample_rk4(arm, dense, fine):
 
 
 def test_dense_output_tracks_at_the_default_circles_level(arm, dense):
-    default = track(arm, Circle(laps=1))
+    default = track(arm, Circle(laps=1), polish=False)
     err = np.linalg.norm(fk_eq21(dense.q) - dense.x_ref, axis=1).max()
     err_default = np.linalg.norm(fk_eq21(default.q) - default.x_ref, axis=1).max()
     assert err <= 1.05 * err_default  # found 1.55e-11 against 1.54e-11 m
@@ -185,7 +187,7 @@ def _check_same(fast, ref):
 
 def test_batched_rates_equal_per_sample_rates(arm, q0, dense, monkeypatch):
     _per_sample_only(monkeypatch)
-    _check_same(dense, track(arm, BENCH, q0=q0))
+    _check_same(dense, track(arm, BENCH, q0=q0, polish=False))
 
 
 def test_samples_failing_the_lu_test_take_the_per_sample_path(arm, dense, q0, monkeypatch):
@@ -200,7 +202,7 @@ def test_samples_failing_the_lu_test_take_the_per_sample_path(arm, dense, q0, mo
         return good & (rng.random(len(good)) < 0.5)
 
     monkeypatch.setattr(tj, "_rates_batch", half)
-    _check_same(track(arm, BENCH, q0=q0), dense)
+    _check_same(track(arm, BENCH, q0=q0, polish=False), dense)
 
 
 def test_planar_arm_batched_rates_equal_per_sample_rates(monkeypatch):
@@ -251,7 +253,7 @@ def test_ur5_dense_output_equals_per_sample_rk4(ur5, axes):
 
 def test_batched_rates_do_not_depend_on_the_chunk_size(arm, q0, dense, monkeypatch):
     monkeypatch.setattr(tj, "_CHUNK", 999)
-    chunked = track(arm, BENCH, q0=q0)
+    chunked = track(arm, BENCH, q0=q0, polish=False)
     for field in ("q", "dq", "ddq", "damped"):
         np.testing.assert_array_equal(getattr(chunked, field), getattr(dense, field))
 
@@ -301,3 +303,62 @@ def test_batched_newton_equals_the_closed_form_within_the_limits(arm):
     np.testing.assert_allclose(sol.q[ok], q_true[ok], rtol=0, atol=1e-9)
     one = solve_position(arm, x[0], start[0], tol=1e-12)
     np.testing.assert_allclose(one.q, sol.q[0], rtol=0, atol=1e-9)
+
+
+# --- the exact inverse kinematics of every sample ------------------------------------------
+
+
+@pytest.mark.parametrize("circle", [Circle(), BENCH, Circle(period=1.0, rate=200.0, laps=3)])
+def test_exact_tracking_equals_the_closed_form_ik(arm, circle):
+    """q against the paper arm's closed-form IK (an independent oracle): Newton iterates to
+    the rounding of x (|x| ~ 1 m: ~1e-16 m), and |J^-1| <= 4.6 rad/m on these circles, so q
+    is exact to ~1e-15 rad; the closed form's acos near the stretched elbow adds ~1e-15 rad.
+    1e-13 rad is 500x below RK4's 5e-11 rad at 2 ms, which it replaces."""
+    tr = track(arm, circle)
+    np.testing.assert_allclose(tr.q, ik_closed_form(tr.x_ref), rtol=0, atol=1e-13)
+    err = np.linalg.norm(fk_eq21(tr.q) - tr.x_ref, axis=1).max()
+    assert err < 1e-14  # RK4 at 2 ms: 1.5e-11 m
+
+
+def test_exact_tracking_rates_are_consistent_with_q(arm):
+    """dq and ddq at the exact q against central differences of q and dq at 2500 Hz: the
+    differences' error is h^2/6 max|d3q| (|d3q| < 3 rad/s^3 here: < 1e-7 rad/s; as much for
+    ddq from |d4q| < 4 rad/s^4) plus rounding 1e-16 / h (~3e-13)."""
+    tr = track(arm, BENCH)
+    h = 1 / BENCH.rate
+    dq_fd = (tr.q[2:] - tr.q[:-2]) / (2 * h)
+    ddq_fd = (tr.dq[2:] - tr.dq[:-2]) / (2 * h)
+    np.testing.assert_allclose(tr.dq[1:-1], dq_fd, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(tr.ddq[1:-1], ddq_fd, rtol=0, atol=1e-7)
+    assert np.abs(tr.dq).max() > 0.1 and np.abs(tr.ddq).max() > 0.1  # the bounds are tight
+
+
+def test_exact_tracking_equals_converged_per_sample_newton(arm):
+    """Against solve_position run sample by sample from the closed form (Pinocchio's
+    kinematics, not the batch's) to 1e-14 m: the same configuration to 1e-13 rad."""
+    tr = track(arm, Circle(laps=1, rate=50.0))
+    for k in range(0, len(tr.t), 7):
+        sol = solve_position(arm, tr.x_ref[k], ik_closed_form(tr.x_ref[k])[0], tol=1e-14)
+        np.testing.assert_allclose(tr.q[k], sol.q, rtol=0, atol=1e-13)
+
+
+def test_a_failed_exact_ik_falls_back_to_rk4(arm, monkeypatch):
+    # an exact IK that gives up (e.g. a branch change): the fine RK4 result, unchanged
+    monkeypatch.setattr(tj, "_exact_ik", lambda *a: None)
+    c = Circle(laps=1)
+    np.testing.assert_array_equal(track(arm, c).q, track(arm, c, polish=False).q)
+
+
+def test_batched_lu_pivots_equal_lapacks():
+    # scipy's lu_factor (LAPACK getrf) as the oracle, on random, rank-deficient and
+    # zero-column matrices: the same elimination, so rounding only
+    from scipy.linalg import lu_factor
+
+    rng = np.random.default_rng(21)
+    J = rng.normal(size=(300, 3, 3))
+    J[:50, :, 2] = 2 * J[:50, :, 0]
+    J[50:60, :, 0] = 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = np.diagonal(lu_factor(J, check_finite=False)[0], axis1=1, axis2=2)
+    np.testing.assert_allclose(tj._lu_pivots(J), ref, rtol=0, atol=1e-14)
