@@ -382,8 +382,12 @@ def samples_per_step(arm: Arm, path: Path) -> int:
     min(2 ms, period / 2000), at least 1 (always 1 where q is not a plain vector)."""
     if not _vector_space(arm):
         return 1
-    longest = min(_MAX_STEP, path.period / _MIN_STEPS_PER_LAP)
-    return max(1, math.floor(longest * path.rate * (1 + 1e-12)))
+    return max(1, math.floor(_longest_step(path) * path.rate * (1 + 1e-12)))
+
+
+def _longest_step(path: Path) -> float:
+    """H_max = min(2 ms, period / 2000) [s], the longest RK4 step of the step rule."""
+    return min(_MAX_STEP, path.period / _MIN_STEPS_PER_LAP)
 
 
 def _step_nodes(n_lap: int, per_step: int) -> np.ndarray:
@@ -492,15 +496,13 @@ _NEWTON_ITERATIONS, _NEWTON_TOL, _NEWTON_ACCEPT = 8, 1e-14, 1e-12
 _BRANCH_TOL = 1e-3
 
 
-def _coarse_nodes(path: Path, gain: float, fine: np.ndarray) -> np.ndarray:
+def _coarse_nodes(path: Path, gain: float) -> np.ndarray:
     """A lap's step ends [sample intervals] of the seed pass of the exact inverse kinematics:
     equal steps no longer than 1 / gain nor than the path's probe spacing (see
-    _SEED_PROBES); ``fine`` (the RK4 step ends of the step rule) where those are fewer."""
+    _SEED_PROBES), whatever the sampling rate."""
     times = np.append(path.probe_times(_SEED_PROBES), path.period)
     longest = min(1.0 / gain if gain > 0 else math.inf, float(np.diff(times).min()))
     steps = math.ceil(path.period / longest * (1 - 1e-12))
-    if steps >= len(fine) - 1:
-        return fine
     return np.arange(steps + 1) * (path.samples_per_lap / steps)
 
 
@@ -704,7 +706,7 @@ def track(
         # seeds from a coarse RK4 pass (one lap of a periodic path: the laps repeat it)
         pos = list(task.rows)
         laps = 1 if path.periodic else path.laps
-        seed = integrate(_coarse_nodes(path, gain, fine_nodes), laps)
+        seed = integrate(_coarse_nodes(path, gain), laps)
         seed = np.tile(seed, (path.laps // laps, 1))[:N]
         Q = _exact_ik(arm, seed, x_ref[:, pos], pos, progress)
         if Q is not None and start_only and not _inside(arm, Q):
@@ -737,11 +739,18 @@ def track(
         ddQ[k] = _rate_derivative(arm, ee.fid, Q[k], dQ[k], J, rows, w, b, db, z, dz, solve)
     worst = int(np.argmax(err))
     if err[worst] > 1e-3:
+        h, h_max = float(np.diff(fine_nodes).max()) / path.rate, _longest_step(path)
+        if h > h_max * (1 + 1e-9):  # RK4 beyond the step rule: the step is the suspect
+            cause = f"the sample interval {h:.3g} s is too long for the RK4 steps"
+            fix = f"raise the rate to at least {math.ceil(1 / h_max - 1e-9)} Hz"
+            params = ("rate",)
+        else:
+            cause, fix = "the path crosses a singularity or a joint limit", path.fix
+            params = path.params
         raise TrajectoryError(
             f"the arm cannot follow the {path.name}: tracking error {err[worst]:.3g} m at "
-            f"t = {t[worst]:.3f} s (the path crosses a singularity or a joint limit); "
-            f"{path.fix}",
-            params=path.params,
+            f"t = {t[worst]:.3f} s ({cause}); {fix}",
+            params=params,
         )
     k = _first_singular(arm, Q, task, damped) if path.stop_at_singular else None
     if k is not None:
