@@ -365,6 +365,9 @@ def _check_task(arm: Arm, path: Path, task: Task) -> None:
             )
 
 
+#: RK4's stability limit h lambda on the negative real axis: steps h > 2.785 / k of the
+#: feedback gain k diverge.
+_RK4_STABLE = 2.785
 #: Largest internal RK4 step [s]: the paper's 2 ms (the default circle's sample interval) ...
 _MAX_STEP = 2e-3
 #: ... and no fewer steps per lap than the default circle has (4 s / 2 ms).
@@ -500,7 +503,7 @@ def _coarse_nodes(path: Path, gain: float) -> np.ndarray:
     """A lap's step ends [sample intervals] of the seed pass of the exact inverse kinematics:
     equal steps no longer than 1 / gain nor than the path's probe spacing (see
     _SEED_PROBES), whatever the sampling rate."""
-    times = np.append(path.probe_times(_SEED_PROBES), path.period)
+    times = np.unique(np.append(path.probe_times(_SEED_PROBES), [0.0, path.period]))
     longest = min(1.0 / gain if gain > 0 else math.inf, float(np.diff(times).min()))
     steps = math.ceil(path.period / longest * (1 - 1e-12))
     return np.arange(steps + 1) * (path.samples_per_lap / steps)
@@ -709,8 +712,8 @@ def track(
         seed = integrate(_coarse_nodes(path, gain), laps)
         seed = np.tile(seed, (path.laps // laps, 1))[:N]
         Q = _exact_ik(arm, seed, x_ref[:, pos], pos, progress)
-        if Q is not None and start_only and not _inside(arm, Q):
-            Q, q0 = None, check_reachable(arm, path, task.rows)  # today's start, today's path
+        if start_only and (Q is None or not _inside(arm, Q)):
+            Q, q0 = None, check_reachable(arm, path, task.rows)  # its start and its messages
     if Q is None:
         Q = integrate(fine_nodes)
     dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
@@ -740,8 +743,11 @@ def track(
     worst = int(np.argmax(err))
     if err[worst] > 1e-3:
         h, h_max = float(np.diff(fine_nodes).max()) / path.rate, _longest_step(path)
-        if h > h_max * (1 + 1e-9):  # RK4 beyond the step rule: the step is the suspect
-            cause = f"the sample interval {h:.3g} s is too long for the RK4 steps"
+        if h * gain > _RK4_STABLE:  # the feedback's decay e^(-k t) is unstable under RK4
+            cause = (
+                f"the sample interval {h:.3g} s is too long for the RK4 steps: beyond "
+                f"{_RK4_STABLE:.3g} / gain = {_RK4_STABLE / gain:.3g} s they diverge"
+            )
             fix = f"raise the rate to at least {math.ceil(1 / h_max - 1e-9)} Hz"
             params = ("rate",)
         else:
