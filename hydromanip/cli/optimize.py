@@ -19,6 +19,9 @@ from hydromanip.cli.common import (
 )
 
 DEFAULT_OPTIMIZE_OUT = Path("results/optimize")
+#: Rough time of writing the search's files and drawing its figures [s] (3-7 s measured on a
+#: shared 2-core machine): the weight of that stage of the progress bar.
+FILES_S = 5.0
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
@@ -114,6 +117,7 @@ def optimize(args: argparse.Namespace) -> int:
     import os
     from dataclasses import replace
 
+    from hydromanip._progress import Stage, StagedBar
     from hydromanip.io.optimize_files import write_outputs
     from hydromanip.io.output import check_writable, result_set
     from hydromanip.physics.trajectory import Task
@@ -122,6 +126,8 @@ def optimize(args: argparse.Namespace) -> int:
         SearchSettings,
         format_report,
         optimize_placement,
+        search_stages,
+        workspace_box,
     )
     from hydromanip.viz.optimize_plots import write_optimize_figures
 
@@ -149,21 +155,20 @@ def optimize(args: argparse.Namespace) -> int:
     cli_args += ["--task-axes", task.axes, "--length-scale", repr(task.length_scale)]
     cli_args += ["--payload", repr(args.payload), "--power-pressure", args.power_pressure]
     config = run_config(args, arm, config, task, cli_args=cli_args)
-    _budget(settings, template(radius).period, len(arm.actuators)).check(memory_limit(args))
-    result = optimize_placement(
-        arm,
-        template(radius),
-        task,
-        args.power_pressure,
-        settings,
-        box,
-        config,
-        progress=not args.quiet,
-    )
-    with result_set(args.out) as stage:  # all files or none
-        summary = write_outputs(result, stage)
-        write_optimize_figures(result, stage / "figures")
-        text = format_report(summary)
+    circle = template(radius)
+    _budget(settings, circle.period, len(arm.actuators)).check(memory_limit(args))
+    # The box first, so that the bar's stages (and its total) are known before the search.
+    box = box or workspace_box(arm, circle, task, seed=settings.seed)
+    stages = [*search_stages(arm, circle, settings, box), Stage("files and figures", 1, FILES_S)]
+    with StagedBar(stages, "optimize", enabled=not args.quiet) as bar:
+        result = optimize_placement(
+            arm, circle, task, args.power_pressure, settings, box, config, progress=bar
+        )
+        bar.start("files and figures")
+        with result_set(args.out) as stage:  # all files or none
+            summary = write_outputs(result, stage)
+            write_optimize_figures(result, stage / "figures")
+            text = format_report(summary)
     if not args.quiet:
         print(text)
         print(f"results written to {args.out}/")

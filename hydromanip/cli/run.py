@@ -61,8 +61,38 @@ def add_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def analyse(args: argparse.Namespace):
-    """The ``run`` analysis of the options: (result, summary)."""
+#: Seconds before the progress bar of ``run`` appears: a shorter run shows none.
+BAR_DELAY_S = 2.0
+#: Rough times of the stages of ``run`` [s] (measured on a shared 2-core machine: loading an
+#: example-robot-data arm 1.4 s, placing its circle 0.1-1.5 s, the analysis 0.1-0.3 ms per
+#: sample, files and figures ~1.5 s plus ~20 us per sample): the weights of its progress bar.
+_ROBOT_S, _PLACE_S, _ANALYSIS_S_PER_SAMPLE, _FILES_S, _FILES_S_PER_SAMPLE = (
+    1.0,
+    1.0,
+    2e-4,
+    1.5,
+    2e-5,
+)
+
+
+def _stages(args: argparse.Namespace):
+    """The stages of a run's progress bar, weighted before the robot is loaded (by the circle
+    options' samples: a path's or log's own length is not known yet)."""
+    from hydromanip._progress import Stage
+
+    samples = args.period * args.rate * args.laps
+    return [
+        Stage("robot", 1, _ROBOT_S),
+        Stage("placement", 1, _PLACE_S),
+        Stage("analysis", 1, samples * _ANALYSIS_S_PER_SAMPLE),
+        Stage("files and figures", 4, _FILES_S + samples * _FILES_S_PER_SAMPLE),
+    ]
+
+
+def analyse(args: argparse.Namespace, bar=None):
+    """The ``run`` analysis of the options: (result, summary); ``bar``: a progress bar of
+    :func:`_stages` (or None)."""
+    _start(bar, "robot")
     arm, config = load_arm(args)
     from hydromanip.physics.trajectory import Task
     from hydromanip.studies.checks import check_result
@@ -72,24 +102,39 @@ def analyse(args: argparse.Namespace):
     task = Task(args.task_axes, args.length_scale)
     own = path_from_args(args, arm)
     if own is not None:
-        return _analyse_own(args, arm, config, task, own)
+        return _analyse_own(args, arm, config, task, own, bar)
     circle, center_given, radius_given = circle_of_options(args, config)
     from hydromanip.studies.budget import run_budget
 
     samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
     trail = getattr(args, "trail", 0)  # reproduce reuses this analysis and draws no scene
     run_budget(samples, len(arm.actuators), trail).check(memory_limit(args))
+    _start(bar, "placement")
     circle, placement = place_from_options(arm, task, circle, center_given, radius_given)
     if placement is not None and not args.quiet:
         c = ", ".join(f"{v:.3f}" for v in circle.center)
-        print(f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
+        _write(bar, f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
+    _start(bar, "analysis")
     result = analyse_circle(arm, circle, args.power_pressure, task)
     check_result(result, strict=args.strict)
     placed = placement.as_dict() if placement else None
     return result, summarise(result, run_config(args, arm, config, task, circle, placement=placed))
 
 
-def _analyse_own(args, arm, config, task, own):
+def _start(bar, stage: str) -> None:
+    if bar is not None:
+        bar.start(stage)
+
+
+def _write(bar, line: str) -> None:
+    """Print ``line`` above the progress bar (if any)."""
+    if bar is None:
+        print(line)
+    else:
+        bar.write(line)
+
+
+def _analyse_own(args, arm, config, task, own, bar=None):
     """(result, summary) of a waypoint path or a joint log (README "Your own paths and logs")."""
     from hydromanip.physics.joint_motion import JointLog
     from hydromanip.studies.budget import run_budget
@@ -104,6 +149,7 @@ def _analyse_own(args, arm, config, task, own):
         samples = own.laps * float(own.samples_per_lap)
     trail = getattr(args, "trail", 0)
     run_budget(samples, len(arm.actuators), trail).check(memory_limit(args))
+    _start(bar, "analysis")
     if isinstance(own, JointLog):
         result = analyse_joint_log(arm, own, log_rate(args), args.power_pressure, task)
         source = {"joint_trajectory": own.source, "joint_units": args.joint_units}
@@ -118,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
     """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
     ellipsoids.html); see README.md."""
+    from hydromanip._progress import StagedBar
     from hydromanip.cli._process import figure_pool
     from hydromanip.io.output import check_values, check_writable, result_set, write_json
     from hydromanip.io.timeseries import timeseries_name, write_timeseries
@@ -126,9 +173,11 @@ def run(args: argparse.Namespace) -> int:
 
     check_writable(args.out)  # fail before the long computation, creating nothing
     out: Path = args.out
+    bar = StagedBar(_stages(args), "run", enabled=not args.quiet, delay=BAR_DELAY_S)
     # Started before the analysis: matplotlib loads in the figure processes meanwhile.
-    with figure_pool() as pool:
-        result, summary = analyse(args)
+    with bar, figure_pool() as pool:
+        result, summary = analyse(args, bar)
+        bar.start("files and figures")
         columns, table2 = result.columns(), summary["analysis"]["table2"]
         check_values(columns, summary, INFINITE_COLUMNS)  # before the commit, as the text is
         text = format_summary(summary)
@@ -138,13 +187,16 @@ def run(args: argparse.Namespace) -> int:
             def write_the_rest() -> None:  # while the figure processes draw
                 name = timeseries_name(args.format)
                 write_timeseries(stage / name, columns, args.format)
+                bar.update(1)
                 write_json(stage / "summary.json", summary)
+                bar.update(1)
                 if result.measured:
                     from hydromanip.viz.log_plots import write_measured_pressures
 
                     joints = [a.joint for a in result.arm.actuators]
                     write_measured_pressures(stage / "figures", columns, result.measured, joints)
                 built.append(scene(args, stage, result))
+                bar.update(1)
 
             try:
                 plots.write_figures(

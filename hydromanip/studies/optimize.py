@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hydromanip._json import json_safe
+from hydromanip._progress import Stage, StagedBar
 from hydromanip.errors import ConfigError, HydromanipError
 from hydromanip.model.arm import Arm
 from hydromanip.physics.drives import drive_of
@@ -650,6 +651,49 @@ def _pick(cands: Sequence[Candidate], measure: str, direction: str) -> Candidate
     return min(pool, key=lambda c: (sign * c.measures[measure], c.index))
 
 
+#: The fixed cost of one pipeline run [s] beside its cost per sample
+#: (:data:`hydromanip.studies.budget.RUN_SECONDS_PER_SAMPLE_JOINT`): ~70 ms measured on the
+#: paper's arm (start of the tracking, the summary). A weight of the progress bar only.
+RUN_FIXED_SECONDS = 0.07
+#: Rough time the worker processes take to start (fresh interpreters importing the package):
+#: 2-8 s measured on a shared 2-core machine. A weight of the progress bar only.
+WORKERS_START_SECONDS = 3.0
+
+
+def run_seconds(circle: Circle, joints: int) -> float:
+    """Rough time of one pipeline run of ``circle`` [s] (weights of the progress bar)."""
+    from hydromanip.studies.budget import RUN_SECONDS_PER_SAMPLE_JOINT
+
+    samples = circle.laps * float(circle.samples_per_lap)
+    return RUN_FIXED_SECONDS + samples * max(joints, 1) * RUN_SECONDS_PER_SAMPLE_JOINT
+
+
+def search_stages(arm: Arm, template: Circle, settings: SearchSettings, box: Box) -> list[Stage]:
+    """The stages of :func:`optimize_placement` for a progress bar, each with its most steps
+    (evaluations; re-runs of the finalists) and its rough time [s]: known before the search."""
+    s = settings
+    dim = len(box.free) + (2 if s.tilt_deg > 0 else 0)
+    search = replace(template, rate=min(s.search_rate, template.rate), laps=s.search_laps)
+    joints = len(arm.actuators)
+    each = run_seconds(search, joints)  # in the workers too (they take turns with messages)
+    grid = s.grid ** len([k for k in (0, 2) if k in box.free])
+    evolution = s.popsize * dim * (s.maxiter + 1) if dim and s.maxiter > 0 else float(dim == 0)
+    families = {_family(m) for m in MEASURE_NAMES}
+    index = 2 * len(families) * 2 * s.index_refine if dim else 0  # each direction, two starts
+    refine = s.refine if dim else 0
+    # A step per finalist asked for (optimum, index optima, the paper's); the measures of a
+    # family mostly pick the same placement, so about one re-run per family is timed.
+    reruns = 1 + len(MEASURE_NAMES) + 1 + len(PAPER_TABLE2)
+    start = WORKERS_START_SECONDS if s.workers >= 2 else 0.0  # the first batch starts them
+    return [
+        Stage("grid", grid, start + grid * each),
+        Stage("evolution", evolution, evolution * each),
+        Stage("refine", refine, refine * each),
+        Stage("index refine", index, index * each),
+        Stage("re-runs", reruns, (1 + len(families)) * run_seconds(template, joints)),
+    ]
+
+
 def optimize_placement(
     arm: Arm,
     template: Circle,
@@ -658,7 +702,7 @@ def optimize_placement(
     settings: SearchSettings | None = None,
     box: Box | None = None,
     config: dict | None = None,
-    progress: bool = False,
+    progress: bool | StagedBar = False,
 ) -> OptimizeResult:
     """Search the placements of ``template`` (its centre replaced; radius, period, laps kept).
 
@@ -670,7 +714,9 @@ def optimize_placement(
         settings: Search effort (default :class:`SearchSettings`).
         box: Centres searched (default :func:`workspace_box`).
         config: Run configuration recorded in each finalist's summary (e.g. the robot).
-        progress: Show a tqdm progress bar on stderr.
+        progress: True: a progress bar on stderr (on a terminal) over the stages of
+            :func:`search_stages`; or a bar made from them (and maybe more stages after them,
+            which its owner runs), advanced here and left open.
 
     Raises:
         HydromanipError: Bad settings, or no usable placement was found (says what to change).
@@ -680,22 +726,27 @@ def optimize_placement(
     t0 = time.perf_counter()
     box = box or workspace_box(arm, template, task, seed=settings.seed)
     timings = {"workspace_s": time.perf_counter() - t0}
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    if progress is True:
+        with StagedBar(search_stages(arm, template, settings, box), "optimize") as bar:
+            return _search(
+                arm, template, task, power_pressure, settings, box, config, bar, t0, timings
+            )
+    bar = progress or None
+    return _search(arm, template, task, power_pressure, settings, box, config, bar, t0, timings)
 
-        dim = len(box.free) + (2 if settings.tilt_deg > 0 else 0)
-        n_grid = settings.grid ** len([k for k in (0, 2) if k in box.free])
-        n_de = settings.popsize * max(dim, 1) * (settings.maxiter + 1) if dim else 0
-        bar = tqdm(total=n_grid + n_de, desc="placements", unit="eval", leave=False)
+
+def _search(arm, template, task, power_pressure, settings, box, config, bar, t0, timings):
+    """:func:`optimize_placement` once its defaults are filled in; ``bar`` or None."""
     ev = Evaluator(arm, template, box, settings, task, power_pressure, progress=bar)
     ev.start_workers()
     try:
         t = time.perf_counter()
+        _stage(bar, "grid")
         ev.evaluate(_grid(ev, settings.grid), "grid")
         timings["grid_s"] = time.perf_counter() - t
         grid_best = _best([c for c in ev.candidates if c.stage == "grid"])
         t = time.perf_counter()
+        _stage(bar, "evolution")
         if ev.dim and settings.maxiter > 0:
             best = _best(ev.candidates)
             x0 = ev.params(best.center, best.tilt) if best else None
@@ -704,7 +755,7 @@ def optimize_placement(
             ev.evaluate(ev.params(box.lower)[None], "grid")
         timings["evolution_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        _expect(bar, settings.refine if ev.dim else 0)
+        _stage(bar, "refine")
         best = _best(ev.candidates)
         if best is not None and settings.refine > 0 and ev.dim:
             e0 = best.energy
@@ -713,12 +764,12 @@ def optimize_placement(
         t = time.perf_counter()
         # The refinements add candidates, which can flip the sign of a weak correlation: then
         # the measure is refined in its new direction too (at most three rounds).
+        _stage(bar, "index refine")
         done: list[tuple[str, str]] = []
         for _ in range(3 if settings.index_refine > 0 and ev.dim else 0):
             jobs = [j for j in _index_jobs(_directions(ev.candidates)) if j not in done]
             if not jobs:
                 break
-            _expect(bar, 2 * settings.index_refine * len(jobs))
             for rep, direction in jobs:
                 done.append((rep, direction))
                 for start in _starts(ev.candidates, rep, direction, 2 * template.radius):
@@ -728,8 +779,7 @@ def optimize_placement(
         timings["index_refine_s"] = time.perf_counter() - t
     finally:
         ev.stop_workers()
-        if bar is not None:
-            bar.close()
+    _stage(bar, "re-runs")
     cands = ev.candidates
     if not any(c.usable for c in cands):
         n_reach = sum(c.reachable for c in cands)
@@ -744,6 +794,8 @@ def optimize_placement(
     finals: dict[int, Final] = {}
 
     def final(c: Candidate) -> Final:
+        if bar is not None:
+            bar.update(1)
         if c.index not in finals:
             circle = replace(template, center=c.center, normal=c.normal)
             summary, result = _full(arm, circle, task, power_pressure, config)
@@ -852,11 +904,9 @@ def _measure_cost(measure: str, direction: str, start: Candidate):
     return cost
 
 
-def _expect(bar, more: int) -> None:
-    """Set the progress bar's total to what is done plus ``more`` (the next stage's budget)."""
+def _stage(bar: StagedBar | None, name: str) -> None:
     if bar is not None:
-        bar.total = bar.n + more
-        bar.refresh()
+        bar.start(name)
 
 
 def _sign(rho: float | None) -> int:
