@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 
@@ -52,9 +53,18 @@ class _Parser(argparse.ArgumentParser):
         return super().parse_known_args(tokens, namespace)
 
 
+def plain(text: str | None) -> str | None:
+    """``text`` (a docstring) as plain text for --help: reStructuredText's roles
+    (``:func:`x```), literals (````x````) and interpreted text (```x```) become ``x``."""
+    if text is None:
+        return None
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
+    return re.sub(r"``([^`]+)``|`([^`]+)`", lambda m: m.group(1) or m.group(2), text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hydromanip`` parser with its subcommands."""
-    parser = _Parser(prog="hydromanip", description=__doc__)
+    parser = _Parser(prog="hydromanip", description=plain(__doc__))
     from hydromanip import __version__
 
     parser.add_argument("--version", action="version", version=f"hydromanip {__version__}")
@@ -90,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     for name, module, func, text in commands:
-        p = sub.add_parser(name, help=text)
+        p = sub.add_parser(name, help=text, description=plain(text))
         module.add_options(p)
         p.set_defaults(func=func)
     return parser
@@ -132,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def run_circle_main(argv: list[str] | None = None) -> int:
     """Entry point of ``scripts/run_circle.py``: the ``run`` options without a subcommand."""
-    parser = _Parser(prog="run_circle.py", description=run_cmd.run.__doc__)
+    parser = _Parser(prog="run_circle.py", description=plain(run_cmd.run.__doc__))
     run_cmd.add_options(parser)
     parser.set_defaults(func=run_cmd.run)
     return _dispatch(parser, argv)

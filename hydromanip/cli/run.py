@@ -22,7 +22,7 @@ from hydromanip.cli.common import (
     place_from_options,
     run_config,
 )
-from hydromanip.cli.view import scene, show
+from hydromanip.cli.view import check_viewer_options, scene, show
 
 #: The columns that may hold inf (the measures and determinants at a singular pose); NaN is
 #: never written.
@@ -171,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
     from hydromanip.studies.summary import format_summary
     from hydromanip.viz import plots
 
+    check_viewer_options(args)
     check_writable(args.out)  # fail before the long computation, creating nothing
     out: Path = args.out
     bar = StagedBar(_stages(args), "run", enabled=not args.quiet, delay=BAR_DELAY_S)

@@ -6,12 +6,15 @@ lazily, so ``--no-viewer`` never loads Meshcat or ZeroMQ.
 
 - :class:`MeshcatServer` runs Meshcat's ZeroMQ/web bridge (``meshcat.servers.zmqserver``) in a
   subprocess, on a chosen web port (Meshcat's own launcher cannot take one). The subprocess is
-  ended when this process exits (atexit, SIGTERM, SIGHUP) and also ends itself if this process
-  dies without cleaning up (it watches its parent).
+  ended when the view stops or this process exits (atexit), and also ends itself if this
+  process dies without cleaning up (it watches its parent). No signal handler is installed
+  here: the command line's own (``hydromanip.cli._process``) turn SIGTERM and SIGHUP into an
+  exception that stops the view like Ctrl-C.
 - :class:`MeshcatClient` talks to a server over ZeroMQ with timeouts: Meshcat's own client
   waits forever on a dead server, this one raises :class:`~hydromanip.errors.ViewerError`.
 - :func:`show` sends a scene, prints the address and the legend, and keeps the server up until
-  Ctrl-C when attached to a terminal (or asked to wait).
+  Ctrl-C when attached to a terminal (or asked to wait); :func:`check_options` refuses the
+  options it could not honour.
 """
 
 from __future__ import annotations
@@ -20,7 +23,6 @@ import atexit
 import contextlib
 import os
 import selectors
-import signal
 import subprocess
 import sys
 import tempfile
@@ -264,32 +266,34 @@ class MeshcatClient:
             self._sock = None
 
 
-class _StopSignal(Exception):  # noqa: N818 (not an error: a request to stop)
-    """SIGTERM or SIGHUP arrived."""
-
-
-@contextlib.contextmanager
-def _stop_on_signals():
-    def handler(signum, frame):
-        raise _StopSignal(signal.Signals(signum).name)
-
-    old = {}
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        with contextlib.suppress(ValueError, OSError):  # not the main thread
-            old[sig] = signal.signal(sig, handler)
-    try:
-        yield
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
-
-
 def interactive() -> bool:
     """Whether standard input and output are a terminal (then the server stays up)."""
     try:
         return sys.stdin.isatty() and sys.stdout.isatty()
     except (AttributeError, ValueError):
         return False
+
+
+def check_options(
+    port: int | None = None, zmq_url: str | None = None, wait: bool | None = None
+) -> None:
+    """Refuse what :func:`show` would ignore, before any work: a port out of range, or a port
+    or server address when no live view is shown (``wait`` None and not attached to a
+    terminal, or ``wait`` False).
+
+    Raises:
+        ViewerError: Naming the option and why it cannot take effect.
+    """
+    _check_port(port)
+    if wait is None:
+        wait = interactive()
+    for name, value in (("port", port), ("zmq_url", zmq_url)):
+        if value is not None and not wait:
+            raise ViewerError(
+                f"{name} {value} cannot take effect: not attached to a terminal, so no live "
+                f"view is shown; ask to wait for the view, or leave {name} out",
+                params=(name, "wait"),
+            )
 
 
 def send_scene(client: MeshcatClient, commands: list[dict]) -> None:
@@ -323,9 +327,16 @@ def show(
     Returns:
         0 (the exit status).
 
+    Ctrl-C (KeyboardInterrupt) stops the view and returns; any other exception (the caller's
+    own signal handlers may raise one for SIGTERM) ends the server too and is raised again.
+    Without a handler, SIGTERM ends the process and the server ends itself (it watches its
+    parent).
+
     Raises:
-        ViewerError: A taken port, a server that does not start or stops answering.
+        ViewerError: A taken port, a server that does not start or stops answering, or an
+            option that cannot take effect (:func:`check_options`).
     """
+    check_options(port, zmq_url, wait)
     if wait is None:
         wait = interactive()
     if not wait:
@@ -339,32 +350,31 @@ def show(
     server = None
     client = None
     try:
-        with _stop_on_signals():
-            if zmq_url is None:
-                server = MeshcatServer(port)
-                zmq_url = server.zmq_url
-            client = MeshcatClient(zmq_url)
-            try:
-                send_scene(client, [*scene.commands, *scene.legend_commands])
-            except ViewerError as exc:
-                if server is not None and not server.alive():
-                    raise ViewerError(server.exited_message()) from exc
-                raise
-            echo(f"Meshcat live view: {client.web_url}")
-            if html:
-                echo(f"standalone page (no server needed): {html}")
-            for line in scene.legend[1:]:
-                echo(f"  {line}")
-            echo(
-                "  play, pause and scrub under Open Controls > Animations; toggle each ellipsoid "
-                "under Scene > meshcat > hydromanip > ellipsoids"
-            )
-            if server is not None:
-                echo("Press Ctrl-C to stop the server.")
-            else:
-                echo(f"Press Ctrl-C to quit (the Meshcat server at {zmq_url} keeps running).")
-            _serve_until_stopped(server, client, echo)
-    except (KeyboardInterrupt, _StopSignal):
+        if zmq_url is None:
+            server = MeshcatServer(port)
+            zmq_url = server.zmq_url
+        client = MeshcatClient(zmq_url)
+        try:
+            send_scene(client, [*scene.commands, *scene.legend_commands])
+        except ViewerError as exc:
+            if server is not None and not server.alive():
+                raise ViewerError(server.exited_message()) from exc
+            raise
+        echo(f"Meshcat live view: {client.web_url}")
+        if html:
+            echo(f"standalone page (no server needed): {html}")
+        for line in scene.legend[1:]:
+            echo(f"  {line}")
+        echo(
+            "  play, pause and scrub under Open Controls > Animations; toggle each ellipsoid "
+            "under Scene > meshcat > hydromanip > ellipsoids"
+        )
+        if server is not None:
+            echo("Press Ctrl-C to stop the server.")
+        else:
+            echo(f"Press Ctrl-C to quit (the Meshcat server at {zmq_url} keeps running).")
+        _serve_until_stopped(server, client, echo)
+    except KeyboardInterrupt:
         echo("viewer stopped")
     finally:
         if client is not None:
