@@ -89,6 +89,12 @@ class StagedBar:
         share = max(s.weight, 0.0) * steps / s.steps
         self._move(min(self._bar.n + share, self._start + max(s.weight, 0.0)))
 
+    def advance_to(self, fraction: float) -> None:
+        """The current stage done to ``fraction`` (0 to 1; never back)."""
+        s = self._current
+        if s is not None:
+            self._move(self._start + max(s.weight, 0.0) * min(max(fraction, 0.0), 1.0))
+
     def _move(self, to: float) -> None:
         if to > self._bar.n:
             self._bar.update(to - self._bar.n)

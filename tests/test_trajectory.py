@@ -3,6 +3,7 @@ inverse kinematics, time derivatives against finite differences, circle geometry
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 
@@ -225,3 +226,13 @@ def test_unreachable_centre_raises_trajectory_error_with_distance(arm):
     assert found, str(info.value)
     # the message prints 4 decimals
     assert float(found.group(1)) == pytest.approx(distance, abs=1e-4)
+
+
+@pytest.mark.parametrize("polish", [True, False], ids=["exact IK", "RK4"])
+def test_the_tracking_reports_its_progress_increasing_to_the_end(arm, polish):
+    fractions: list[float] = []
+    track(arm, Circle(laps=1), polish=polish, progress=fractions.append)
+    assert len(fractions) >= 2  # the phases report as they go, not only at the end
+    assert all(0.0 < f <= 1.0 for f in fractions)
+    assert all(b > a for a, b in itertools.pairwise(fractions))
+    assert fractions[-1] == 1.0

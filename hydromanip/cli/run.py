@@ -115,10 +115,15 @@ def analyse(args: argparse.Namespace, bar=None):
         c = ", ".join(f"{v:.3f}" for v in circle.center)
         _write(bar, f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
     _start(bar, "analysis")
-    result = analyse_circle(arm, circle, args.power_pressure, task)
+    result = analyse_circle(arm, circle, args.power_pressure, task, _tracked(bar))
     check_result(result, strict=args.strict)
     placed = placement.as_dict() if placement else None
     return result, summarise(result, run_config(args, arm, config, task, circle, placement=placed))
+
+
+def _tracked(bar):
+    """The tracking's progress callback: the analysis stage of ``bar`` (None: no bar)."""
+    return None if bar is None else bar.advance_to
 
 
 def _start(bar, stage: str) -> None:
@@ -154,7 +159,7 @@ def _analyse_own(args, arm, config, task, own, bar=None):
         result = analyse_joint_log(arm, own, log_rate(args), args.power_pressure, task)
         source = {"joint_trajectory": own.source, "joint_units": args.joint_units}
     else:
-        result = analyse_circle(arm, own, args.power_pressure, task)
+        result = analyse_circle(arm, own, args.power_pressure, task, _tracked(bar))
         source = {"path": own.source, "closed": own.periodic, "rate_Hz": own.rate}
     check_result(result, strict=args.strict)
     return result, summarise(result, run_config(args, arm, config, task, **source))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -497,6 +498,8 @@ _NEWTON_ITERATIONS, _NEWTON_TOL, _NEWTON_ACCEPT = 8, 1e-14, 1e-12
 #: Largest change of a joint [rad or m] from its seed: any more and the solution found may
 #: lie on another branch of the inverse kinematics (the seed's own error is ~1e-5 rad).
 _BRANCH_TOL = 1e-3
+#: The share of the coarse RK4 pass in the progress of an exact tracking (the IK is the rest).
+_SEED_SHARE = 0.1
 
 
 def _coarse_nodes(path: Path, gain: float) -> np.ndarray:
@@ -509,31 +512,30 @@ def _coarse_nodes(path: Path, gain: float) -> np.ndarray:
     return np.arange(steps + 1) * (path.samples_per_lap / steps)
 
 
-def _exact_ik(arm: Arm, seed: np.ndarray, target: np.ndarray, pos: list[int], progress: bool):
+def _exact_ik(arm: Arm, seed: np.ndarray, target: np.ndarray, pos: list[int], solved):
     """The inverse kinematics of every sample, x(q) = ``target`` on the position rows ``pos``
     of a square task: batched Gauss-Newton (:func:`hydromanip.physics.ik.solve_position`,
     joint limits aside, as the tracker) from the ``seed`` (the coarse RK4 pass's dense
     output), in chunks. Returns None (the caller then integrates at the fine step) unless
     every sample comes within _NEWTON_ACCEPT of its target and within _BRANCH_TOL of its
-    seed (the branch the integration followed)."""
+    seed (the branch the integration followed). ``solved`` is called with the samples done."""
     free = np.full(arm.model.nv, np.inf)
     Q = np.empty_like(seed)
-    with _progress(len(seed), "tracking (inverse kinematics)", progress, unit=" sample") as bar:
-        for sl in chunks(len(seed), _CHUNK):
-            sol = solve_position(
-                arm,
-                target[sl],
-                seed[sl],
-                pos,
-                lower=-free,
-                upper=free,
-                iterations=_NEWTON_ITERATIONS,
-                tol=_NEWTON_TOL,
-            )
-            if sol.distance.max() > _NEWTON_ACCEPT or np.abs(sol.q - seed[sl]).max() > _BRANCH_TOL:
-                return None
-            Q[sl] = sol.q
-            bar.update(sl.stop - sl.start)
+    for sl in chunks(len(seed), _CHUNK):
+        sol = solve_position(
+            arm,
+            target[sl],
+            seed[sl],
+            pos,
+            lower=-free,
+            upper=free,
+            iterations=_NEWTON_ITERATIONS,
+            tol=_NEWTON_TOL,
+        )
+        if sol.distance.max() > _NEWTON_ACCEPT or np.abs(sol.q - seed[sl]).max() > _BRANCH_TOL:
+            return None
+        Q[sl] = sol.q
+        solved(sl.stop)
     return Q
 
 
@@ -542,11 +544,21 @@ def _inside(arm: Arm, Q: np.ndarray) -> bool:
     return bool(np.all((arm.lower <= Q) & (arm.upper >= Q)))
 
 
-def _progress(total: int, desc: str, enabled: bool, unit: str = " step"):
-    """A tqdm bar on stderr, shown once the work has taken 2 s."""
-    from tqdm import tqdm
+class _Progress:
+    """The fraction of the tracking done, reported to ``callback`` (or nowhere), never less than
+    already reported: a phase reports its part ``[start, end)`` of the whole."""
 
-    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, delay=2.0, leave=False)
+    def __init__(self, callback: Callable[[float], None] | None):
+        self._callback, self._done = callback, 0.0
+
+    def phase(self, start: float, end: float, total: int):
+        """A function of the steps done (out of ``total``) of a phase covering [start, end)."""
+        return lambda done: self._at(start + (end - start) * min(done / max(total, 1), 1.0))
+
+    def _at(self, fraction: float) -> None:
+        if self._callback is not None and fraction > self._done:
+            self._done = fraction
+            self._callback(fraction)
 
 
 def track(
@@ -558,7 +570,7 @@ def track(
     *,
     per_step: int | None = None,
     polish: bool = True,
-    progress: bool = False,
+    progress: Callable[[float], None] | None = None,
 ) -> JointTrajectory:
     """Follow ``path`` (a :class:`hydromanip.physics.paths.Path`: the circle, a waypoint
     spline) by resolved-rate IK, dq = J^+ (dx_ref + k e), integrated with RK4.
@@ -595,6 +607,10 @@ def track(
         q0: Start configuration; default :func:`initial_configuration` of the first point.
         per_step: Samples per RK4 step (default :func:`samples_per_step`; 1: a step per
             sample, as before dense output); always 1 where q is not a plain vector.
+        polish: Where the task is square and position only, solve the exact inverse
+            kinematics of every sample from the coarse RK4 pass (False: the fine RK4 result).
+        progress: Called with the fraction of the tracking done, in [0, 1], increasing (e.g.
+            to move a progress bar); None: not reported.
 
     Raises:
         TrajectoryError: The path leaves the reachable workspace (says how far), the task
@@ -623,6 +639,7 @@ def track(
     square_position = chain is not None and not redundant and max(task.rows) < 3
     exact = polish and square_position and _vector_space(arm)
     start_only = False
+    report = _Progress(progress)
     if q0 is None and exact:
         # the start's inverse kinematics only: the rest of the path is checked on the exact
         # solution (inside the joint limits everywhere: what check_reachable would find)
@@ -660,9 +677,10 @@ def track(
         J = J6[rows] * w[:, None] if has_ang else J6[rows]
         return solve(J, rhs(x, R, c), solve.posture(qk) if redundant else None)
 
-    def integrate(lap_nodes: np.ndarray, laps: int = path.laps) -> np.ndarray:
+    def integrate(lap_nodes: np.ndarray, laps: int = path.laps, span=(0.0, 1.0)) -> np.ndarray:
         """q at every sample of ``laps`` laps: RK4 steps between ``lap_nodes`` (a lap's step
-        ends, in sample intervals), the cubic Hermite dense output between them."""
+        ends, in sample intervals), the cubic Hermite dense output between them; reported as
+        the ``span`` of the whole tracking's progress."""
         M, tn = len(lap_nodes) - 1, lap_nodes / path.rate
         cn = feed(path.reference(tn))  # the feedforward at the step ends and midpoints
         cm = feed(path.reference((tn[:-1] + tn[1:]) / 2))
@@ -682,21 +700,23 @@ def track(
             # A redundant arm's null-space posture settles over unrecorded laps (until a lap
             # changes q by less than _PERIODIC_TOL, at most _WARMUP_LAPS), so the recorded
             # laps are periodic and the net mechanical work over them vanishes.
-            with _progress(_WARMUP_LAPS * M, "tracking (settling the posture)", progress) as bar:
-                for _ in range(_WARMUP_LAPS):
-                    start = q
-                    for j in range(M):
-                        q = step(j, q)[0]
-                    bar.update(M)
-                    if np.max(np.abs(q - start)) < _PERIODIC_TOL:
-                        break
-        Qn, dQn = np.empty((laps * M + 1, model.nq)), np.empty((laps * M + 1, model.nv))
-        with _progress(laps * M, "tracking", progress) as bar:
-            for lap in range(laps):
+            middle = (span[0] + span[1]) / 2
+            settled = report.phase(span[0], middle, _WARMUP_LAPS)
+            for k in range(_WARMUP_LAPS):
+                start = q
                 for j in range(M):
-                    Qn[lap * M + j] = q
-                    q, dQn[lap * M + j] = step(j, q)
-                bar.update(M)
+                    q = step(j, q)[0]
+                settled(k + 1)
+                if np.max(np.abs(q - start)) < _PERIODIC_TOL:
+                    break
+            span = (middle, span[1])
+        Qn, dQn = np.empty((laps * M + 1, model.nq)), np.empty((laps * M + 1, model.nv))
+        recorded = report.phase(*span, laps * M)
+        for lap in range(laps):
+            for j in range(M):
+                Qn[lap * M + j] = q
+                q, dQn[lap * M + j] = step(j, q)
+                recorded(lap * M + j + 1)
         Qn[-1], dQn[-1] = q, f(cn[M], q)
         if np.array_equal(lap_nodes, np.arange(n_lap + 1)):
             return Qn[:-1]
@@ -709,13 +729,14 @@ def track(
         # seeds from a coarse RK4 pass (one lap of a periodic path: the laps repeat it)
         pos = list(task.rows)
         laps = 1 if path.periodic else path.laps
-        seed = integrate(_coarse_nodes(path, gain), laps)
+        seed = integrate(_coarse_nodes(path, gain), laps, span=(0.0, _SEED_SHARE))
         seed = np.tile(seed, (path.laps // laps, 1))[:N]
-        Q = _exact_ik(arm, seed, x_ref[:, pos], pos, progress)
+        solved = report.phase(_SEED_SHARE, 1.0, N)
+        Q = _exact_ik(arm, seed, x_ref[:, pos], pos, solved)
         if start_only and (Q is None or not _inside(arm, Q)):
             Q, q0 = None, check_reachable(arm, path, task.rows)  # its start and its messages
     if Q is None:
-        Q = integrate(fine_nodes)
+        Q = integrate(fine_nodes, span=(_SEED_SHARE, 1.0) if exact else (0.0, 1.0))
     dQ, ddQ = np.empty((N, model.nv)), np.empty((N, model.nv))
     err, damped = np.empty(N), np.zeros(N, dtype=bool)
     vel_ref, acc_ref = np.zeros((N, m)), np.zeros((N, m))

@@ -3,6 +3,7 @@ measures, gathered in one frozen :class:`Result`."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -192,12 +193,14 @@ def analyse_circle(
     circle: Path | None = None,
     power_pressure_variant: str = "supply",
     task: Task | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Result:
     """Follow ``circle`` (any :class:`hydromanip.physics.paths.Path`; default: the paper's
     circle, docs/physics.md §4.1) in the ``task`` space and analyse the motion (see
-    :func:`analyse_trajectory`)."""
+    :func:`analyse_trajectory`); ``progress`` is told the fraction of the tracking done (see
+    :func:`hydromanip.physics.trajectory.track`)."""
     circle = circle or Circle()
-    traj = track(arm, circle, task)
+    traj = track(arm, circle, task, progress=progress)
     return analyse_trajectory(arm, circle, traj, power_pressure_variant)
 
 
