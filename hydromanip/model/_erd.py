@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from hydromanip.errors import RobotError, closest, one_line
@@ -37,4 +38,32 @@ def load_example_robot(name: str) -> tuple[str, tuple[str, ...]]:
             f"example-robot-data cannot load {name!r}: {one_line(exc)}; choose another robot "
             "or give its URDF file"
         ) from exc
-    return text, (str(root), str(root.parent))
+    return continuous_as_revolute(text), (str(root), str(root.parent))
+
+
+def continuous_as_revolute(urdf: str) -> str:
+    """The URDF with each continuous joint written as a revolute joint without limits.
+
+    A continuous joint is a revolute joint with no range; Pinocchio gives it two coordinates
+    (cos, sin: nq = 2, nv = 1), which the trackers and samplers, written for one coordinate
+    per joint, cannot start from. As a revolute joint it has one coordinate, the unwrapped
+    angle [rad]: the same kinematics and dynamics. Its range is written lower = upper = 0,
+    which :func:`hydromanip.model.arm.build_arm` reads as no limits; effort and velocity
+    limits are kept, and a missing one is written 0, which the nominal actuators and motors
+    read as missing, as they read Pinocchio's inf for a continuous joint without one. A URDF with no continuous joint is returned as it is.
+    """
+    if 'type="continuous"' not in urdf and "type='continuous'" not in urdf:
+        return urdf
+    root = ET.fromstring(urdf)
+    for joint in root.iter("joint"):
+        if joint.get("type") != "continuous":
+            continue
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit")
+        limit.set("lower", "0")
+        limit.set("upper", "0")
+        for attr in ("effort", "velocity"):
+            limit.set(attr, limit.get(attr, "0"))
+    return ET.tostring(root, encoding="unicode")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections import Counter
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -11,11 +12,18 @@ from hydromanip.errors import HydromanipError, TrajectoryError
 from hydromanip.model.arm import Arm
 from hydromanip.physics.kinematics import evaluate
 from hydromanip.physics.measures import ellipsoid_measures
-from hydromanip.physics.trajectory import Circle, Task
+from hydromanip.physics.trajectory import Circle, Task, track
 from hydromanip.studies.sampling import configurations
 
 #: Default radius as a fraction of the arm's reach (the paper: 0.08 m on a 1.02 m arm).
 RADIUS_OF_REACH = 0.08
+#: Samples per lap of the screening run of a candidate circle (one RK4 step per sample). Its
+#: joint path differs from a run at the paper's 2000 steps per lap by RK4's global error,
+#: which scales as the step^4 (:func:`hydromanip.physics.trajectory.track`: 1.5e-11 at 2000
+#: per lap, so ~1.5e-7 here); :data:`SCREEN_SLACK` covers it.
+SCREEN_SAMPLES_PER_LAP = 200
+#: Joint-limit margin kept at the screened samples beyond the excursion between them [rad or m].
+SCREEN_SLACK = 1e-6
 
 
 @dataclass(frozen=True)
@@ -27,12 +35,19 @@ class Placement:
         reach: Largest distance of the end effector from the first joint over the samples [m].
         tried: Number of candidate centres evaluated.
         isotropy: MVE isotropy at the configuration the centre came from.
+        above_base: Whether the circle's lowest point lies at least one radius above the
+            origin of the base (root) link; False only for a chain that never reaches there
+            (a leg hanging from a body held fixed).
+        joint_margin: Smallest distance of a joint from its limits along the circle [rad or
+            m] (None if no joint has limits).
     """
 
     circle: Circle
     reach: float
     tried: int
     isotropy: float
+    above_base: bool = True
+    joint_margin: float | None = None
 
     def as_dict(self) -> dict:
         """JSON-serialisable form."""
@@ -42,6 +57,8 @@ class Placement:
             "reach_m": self.reach,
             "candidates_tried": self.tried,
             "isotropy_at_center": self.isotropy,
+            "above_base": self.above_base,
+            "joint_margin": self.joint_margin,
         }
 
 
@@ -59,6 +76,88 @@ def default_radius(arm: Arm, task: Task | None = None, samples: int = 512, seed:
     return RADIUS_OF_REACH * _reach(arm, task or Task(), samples, seed)[0]
 
 
+def _plane_hint(J_pos: np.ndarray) -> str:
+    """ "; its end effector moves in the x-z plane: use task axes xz and a circle in that plane
+    (normal 0 1 0)" when the position Jacobians (N, 3, nv) of every sample leave one world
+    axis unmoved, else ""."""
+    stacked = np.concatenate(list(J_pos), axis=1)
+    scale = np.abs(stacked).max()
+    still = [a for a in range(3) if np.abs(stacked[a]).max() <= 1e-9 * scale]
+    if len(still) != 1:
+        return ""
+    plane = "".join(c for i, c in enumerate("xyz") if i != still[0])
+    normal = " ".join("1" if i == still[0] else "0" for i in range(3))
+    return (
+        f"; its end effector moves in the {plane[0]}-{plane[1]} plane: use task axes {plane} "
+        f"and a circle in that plane (normal {normal})"
+    )
+
+
+def check_task_fits(arm: Arm, task: Task, samples: int = 512, seed: int = 0) -> None:
+    """Refuse a task the arm cannot follow anywhere, naming why: more task axes than joints, or
+    task axes that its joints cannot all move at any sampled configuration (a joint whose axis
+    passes through the end-effector frame does not move it).
+
+    Raises:
+        TrajectoryError: With ``params`` ("task_axes", and "normal" or "ee" where they help).
+    """
+    rows, nv = task.rows, arm.model.nv
+    pos = evaluate(arm, configurations(arm, samples, seed), (0, 1, 2)).J
+    if len(rows) > nv:
+        hint = _plane_hint(pos)
+        raise TrajectoryError(
+            f"the task has {len(rows)} axes ({task.axes}) but the arm has {nv} joints, so it "
+            f"cannot follow a circle in space{hint or '; choose at most ' + str(nv) + ' axes'}",
+            params=("task_axes", "normal") if hint else ("task_axes",),
+        )
+    J = evaluate(arm, configurations(arm, samples, seed), rows).J * task.weights[:, None]
+    rank = max(np.linalg.matrix_rank(Jk, tol=1e-9 * max(np.abs(Jk).max(), 1e-300)) for Jk in J)
+    if rank >= len(rows):
+        return
+    scale = np.abs(J).max()
+    idle = [arm.robot.joint_names[j] for j in range(nv) if np.abs(J[:, :, j]).max() <= 1e-9 * scale]
+    why = (
+        f"joint(s) {', '.join(idle)} never move the end-effector frame {arm.robot.ee_frame!r} "
+        "(it lies on their axis)"
+        if idle
+        else f"its joints move the end effector along at most {rank} independent directions"
+    )
+    raise TrajectoryError(
+        f"the task's {len(rows)} axes ({task.axes}) cannot all be followed: {why}; choose an "
+        f"end-effector frame off those axes or at most {rank} task axes{_plane_hint(pos)}",
+        params=("task_axes", "ee"),
+    )
+
+
+def _lowest_above_base(circle: Circle) -> float:
+    """Height [m] of the circle's lowest point above the origin of the base (root) link."""
+    e1, e2 = circle.basis()
+    return circle.center[2] - circle.radius * float(np.hypot(e1[2], e2[2]))
+
+
+def _screen(arm: Arm, circle: Circle, task: Task) -> tuple[str | None, float | None]:
+    """(why the circle fails or None, smallest joint-limit margin [rad or m]) from a run at
+    :data:`SCREEN_SAMPLES_PER_LAP`: a joint may leave its limit between two screened samples
+    by at most max|ddq| h^2 / 8 (h the sample interval), which the margin must exceed."""
+    coarse = replace(circle, rate=SCREEN_SAMPLES_PER_LAP / circle.period)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = track(arm, coarse, task)
+    if traj.damped is not None and traj.damped.any():
+        return "pass near a singularity", None
+    limited = np.isfinite(arm.lower) & np.isfinite(arm.upper)
+    if not limited.any():
+        return None, None
+    q, h = traj.q[:, limited], 1.0 / coarse.rate
+    margin = np.minimum(q - arm.lower[limited], arm.upper[limited] - q).min(axis=0)
+    need = np.abs(traj.ddq[:, limited]).max(axis=0) * h**2 / 8 + SCREEN_SLACK
+    if (margin >= need).all():
+        return None, float(margin.min())
+    worst = int(np.argmin(margin - need))
+    name = np.array(arm.robot.joint_names)[limited][worst]
+    return f"leave the limits of {name}", float(margin.min())
+
+
 def place_circle(
     arm: Arm,
     template: Circle,
@@ -72,9 +171,12 @@ def place_circle(
     """Find a reachable, feasible centre for a circle shaped like ``template``.
 
     Seeded configurations inside the joint limits (:func:`configurations`) give end-effector
-    positions; those with the best-conditioned Jacobian (highest MVE isotropy) are tried as
-    centres, best first, until one whose whole circle can be followed (and, if ``feasible`` is
-    given, for which ``feasible(circle)`` is true) is found.
+    positions; those whose circle's lowest point lies at least one radius above the base
+    link's origin (all of them if none does: a leg) and, among them, those with the
+    best-conditioned Jacobian (highest MVE isotropy) are tried as centres, best first, until
+    one is found whose whole circle is followed inside the joint limits at every sample and
+    away from singularities (:func:`_screen`) and, if ``feasible`` is given, for which
+    ``feasible(circle)`` is true.
 
     Args:
         arm: The arm.
@@ -87,31 +189,38 @@ def place_circle(
         feasible: Optional predicate on a candidate circle (e.g. a full run's feasibility).
 
     Raises:
-        TrajectoryError: If no candidate works.
+        TrajectoryError: If the task cannot fit the arm (:func:`check_task_fits`), or no
+            candidate works (saying how many failed for which reason).
     """
-    from hydromanip.physics.trajectory import check_reachable
-
     task = task or Task()
+    check_task_fits(arm, task, samples, seed)
     reach, kin = _reach(arm, task, samples, seed)
     radius = radius if radius is not None else RADIUS_OF_REACH * reach
     iso = ellipsoid_measures(kin.J * task.weights[:, None]).isotropy
-    order = np.argsort(-iso)
-    last = None
+    drop = replace(template, center=(0.0, 0.0, 0.0), radius=radius)
+    lowest = kin.x[:, 2] + _lowest_above_base(drop)
+    above = lowest >= radius
+    pool = np.flatnonzero(above) if above.any() else np.arange(len(iso))
+    order = pool[np.argsort(-iso[pool], kind="stable")]
+    why = Counter()
     for tried, k in enumerate(order[:candidates], start=1):
-        circle = replace(template, center=tuple(float(c) for c in kin.x[k]), radius=radius)
+        circle = replace(drop, center=tuple(float(c) for c in kin.x[k]))
         try:
-            check_reachable(arm, circle, task.rows)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                if feasible is not None and not feasible(circle):
-                    continue
-        except HydromanipError as exc:
-            last = exc
-            continue
-        return Placement(circle=circle, reach=reach, tried=tried, isotropy=float(iso[k]))
+            reason, margin = _screen(arm, circle, task)
+            if reason is None and feasible is not None:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    reason = None if feasible(circle) else "fail the feasibility test"
+        except HydromanipError:
+            reason = "leave the workspace"
+        if reason is None:
+            return Placement(circle, reach, tried, float(iso[k]), bool(above.any()), margin)
+        why[reason] += 1
+    where = " above the base" if above.any() else ""
+    reasons = ", ".join(f"{n} {r}" for r, n in why.most_common())
     raise TrajectoryError(
-        f"no feasible placement found for a circle of radius {radius:.3g} m among {candidates} "
-        f"candidate centres{f' (last: {last})' if last else ''}; give a centre or a smaller "
-        "radius",
+        f"no feasible placement found for a circle of radius {radius:.3g} m among "
+        f"{min(candidates, len(order))} candidate centres{where} ({reasons}); give a centre or "
+        "a smaller radius",
         params=("center", "radius"),
     )
