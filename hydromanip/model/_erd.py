@@ -50,7 +50,8 @@ def continuous_as_revolute(urdf: str) -> str:
     angle [rad]: the same kinematics and dynamics. Its range is written lower = upper = 0,
     which :func:`hydromanip.model.arm.build_arm` reads as no limits; effort and velocity
     limits are kept, and a missing one is written 0, which the nominal actuators and motors
-    read as missing, as they read Pinocchio's inf for a continuous joint without one. A URDF with no continuous joint is returned as it is.
+    read as missing, as they read Pinocchio's inf for a continuous joint without one. A URDF
+    with no continuous joint is returned as it is.
     """
     if 'type="continuous"' not in urdf and "type='continuous'" not in urdf:
         return urdf

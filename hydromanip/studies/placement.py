@@ -122,9 +122,12 @@ def check_task_fits(arm: Arm, task: Task, samples: int = 512, seed: int = 0) -> 
         if idle
         else f"its joints move the end effector along at most {rank} independent directions"
     )
+    hint = _plane_hint(pos)
+    if hint and hint.split("use task axes ")[1].split()[0] == task.axes:
+        hint = ""  # the task is already that plane
     raise TrajectoryError(
         f"the task's {len(rows)} axes ({task.axes}) cannot all be followed: {why}; choose an "
-        f"end-effector frame off those axes or at most {rank} task axes{_plane_hint(pos)}",
+        f"end-effector frame off those axes or fewer task axes{hint}",
         params=("task_axes", "ee"),
     )
 
