@@ -34,10 +34,10 @@ def load(name: str):
         return build_arm(load_robot(name), ActuatorConfig())
 
 
-def circle_row(arm, axes: str, template: Circle = Circle()) -> dict:
+def circle_row(arm, axes: str, template: Circle | None = None) -> dict:
     """{"axes", "placement" or "why"}: the automatic circle of ``arm`` for ``axes``."""
     try:
-        return {"axes": axes, "placement": place_circle(arm, template, Task(axes))}
+        return {"axes": axes, "placement": place_circle(arm, template or Circle(), Task(axes))}
     except HydromanipError as exc:
         return {"axes": axes, "why": str(exc)}
 
