@@ -1,0 +1,115 @@
+"""Issue 15: the automatic circle of example-robot-data arms lies inside the joint limits at
+every sample and above the base, or a one-line message names why none exists.
+
+The placement screens candidates on a run at 200 samples per lap; the oracle here is an
+independent run at another rate (250 Hz, 1000 samples per lap), whose every sample must lie
+inside the limits, and the circle's lowest point, computed from the samples' reference
+positions, must lie one radius above the base link's origin.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hydromanip.errors import TrajectoryError
+from hydromanip.physics.trajectory import Circle, Task, track
+
+REPO = Path(__file__).resolve().parent.parent
+pytest.importorskip("example_robot_data")
+_spec = importlib.util.spec_from_file_location("erd_circles", REPO / "scripts/erd_circles.py")
+erd_circles = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(erd_circles)
+
+#: A short template: the screening and the check depend on the period and laps, not the rate.
+TEMPLATE = Circle(laps=1, rate=250.0)
+
+FAST = [("ur5", "xyz"), ("panda", "xyz"), ("xarm7", "xyz"), ("kinova", "xyz"), ("ur5", "6d")]
+SLOW = [("z1", "xyz"), ("so101", "xyz"), ("ur10", "xyz"), ("panda", "6d"), ("bravo7_no_ee", "xyz")]
+
+
+def _axes(axes: str) -> str:
+    return erd_circles.SIX_D if axes == "6d" else axes
+
+
+def _check_feasible(name: str, axes: str) -> None:
+    arm = erd_circles.load(name)
+    task = Task(_axes(axes))
+    row = erd_circles.circle_row(arm, task.axes, TEMPLATE)
+    assert "placement" in row, row.get("why")
+    circle = row["placement"].circle
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a run outside the limits would warn
+        traj = track(arm, circle, task)
+    q = traj.q
+    assert ((q >= arm.lower) & (q <= arm.upper)).all(), "a sample leaves a joint limit"
+    assert traj.damped is None or not traj.damped.any()
+    # above the base: the lowest reference point at least one radius above z = 0 (the root
+    # link's origin); the samples miss the true lowest point by at most r (1 - cos(pi/N))
+    N = len(q)
+    lowest = traj.x_ref[:, 2].min() - circle.radius * (1 - np.cos(np.pi / N))
+    assert lowest >= circle.radius * (1 - 1e-12)
+
+
+@pytest.mark.parametrize(("name", "axes"), FAST)
+def test_automatic_circle_is_feasible_at_every_sample(name, axes):
+    _check_feasible(name, axes)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "axes"), SLOW)
+def test_automatic_circle_is_feasible_at_every_sample_slow(name, axes):
+    _check_feasible(name, axes)
+
+
+def test_continuous_joints_are_read_as_one_angle():
+    # kinova's three continuous joints: one coordinate each, unlimited
+    arm = erd_circles.load("kinova")
+    assert arm.model.nq == arm.model.nv == 6
+    assert np.isinf(arm.lower).sum() == 3 and np.isinf(arm.upper).sum() == 3
+
+
+@pytest.mark.parametrize(
+    ("name", "axes", "cause"),
+    [
+        ("double_pendulum", "xyz", "the arm has 2 joints"),
+        ("double_pendulum", "yz", "joint(s) joint2 never move the end-effector frame 'link2'"),
+        ("asr_twodof", "xyz", "moves in the x-y plane: use task axes xy"),
+    ],
+)
+def test_no_circle_names_the_cause(name, axes, cause):
+    arm = erd_circles.load(name)
+    from hydromanip.studies.placement import place_circle
+
+    with pytest.raises(TrajectoryError) as info:
+        place_circle(arm, replace(TEMPLATE, normal=(1.0, 0.0, 0.0)), Task(axes))
+    assert cause in str(info.value)
+    assert "task_axes" in info.value.params
+
+
+def test_planar_example_without_task_axes_names_the_plane(capsys):
+    from hydromanip.cli import main
+
+    code = main(
+        ["run", "--robot", str(REPO / "examples/planar_2link.urdf"), "--no-viewer", "--quiet",
+         "--out", "/nonexistent-never-written"]
+    )  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "the task has 3 axes (xyz) but the arm has 2 joints" in err[0]
+    assert "use task axes xz and a circle in that plane (normal 0 1 0)" in err[0]
+    assert err[0].endswith("(options: --task-axes, --normal)")
+
+
+def test_table_script_runs_on_a_small_case(capsys):
+    assert erd_circles.main(["double_pendulum", "ur5"]) == 0
+    out = capsys.readouterr().out
+    assert "at commit" in out
+    assert "| double_pendulum | 2 |" in out and "none: the task has 3 axes" in out
+    assert "| ur5 | 6 | tool0 | xyz | (" in out
