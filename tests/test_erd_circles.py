@@ -113,3 +113,22 @@ def test_table_script_runs_on_a_small_case(capsys):
     assert "at commit" in out
     assert "| double_pendulum | 2 |" in out and "none: the task has 3 axes" in out
     assert "| ur5 | 6 | tool0 | xyz | (" in out
+
+
+def test_rotary_arm_says_why_its_mpe_is_constant():
+    # oracle: K_L = p_s diag(D) for rotary actuators, so every MPE column is one value
+    from hydromanip.studies.pipeline import analyse_circle
+    from hydromanip.studies.summary import format_summary, summarise
+
+    arm = erd_circles.load("ur5")
+    circle = erd_circles.circle_row(arm, "xyz", TEMPLATE)["placement"].circle
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = analyse_circle(arm, replace(circle, rate=50.0), "supply", Task())
+    cols = result.columns()
+    assert np.ptp(cols["mpe_isotropy"]) == 0 or np.ptp(cols["mpe_isotropy"]) < 1e-15
+    summary = summarise(result, {})
+    assert summary["mpe_note"].startswith("every actuator is rotary")
+    assert "note: every actuator is rotary" in format_summary(summary)
+    chamber = analyse_circle(arm, replace(circle, rate=50.0), "chamber", Task())
+    assert "mpe_note" not in summarise(chamber, {})  # K_L follows the load: not constant

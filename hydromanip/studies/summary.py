@@ -142,8 +142,29 @@ def summarise(result: Result, config: dict) -> dict:
             "stroke_joint_ranges_deg": stroke_joint_ranges_deg(result),
             "singular_samples": singular,
             "analysis": analysis,
+            **_rotary_mpe_note(result, cols),
         }
     )
+
+
+#: The note of a run whose power maps are constant (docs/physics.md, "The MPE of rotary
+#: actuators").
+ROTARY_MPE_NOTE = (
+    "every actuator is rotary and the MPE measures are constant: K_L = P_p diag(D) does not "
+    "depend on q, so the power ellipsoid is the displacement set and has no correlation with "
+    "power ('-', 0 in Table 2); the task-space MPE J K_L^-1 is J with column i divided by "
+    "P_p D_i"
+)
+
+
+def _rotary_mpe_note(result: Result, cols: dict) -> dict:
+    """{"mpe_note": ROTARY_MPE_NOTE} when every actuator is rotary and every MPE measure is
+    constant along the path (to the last bit but one), else {}."""
+    if result.arm.is_cylinder.any():
+        return {}
+    mpe = [np.asarray(v, float) for k, v in cols.items() if k.startswith("mpe_")]
+    constant = all(np.ptp(v) <= 2 * np.finfo(float).eps * np.abs(v).max() for v in mpe)
+    return {"mpe_note": ROTARY_MPE_NOTE} if constant else {}
 
 
 def _g(value: float | None, spec: str = ".4g") -> str:
@@ -228,4 +249,6 @@ def format_summary(summary: dict) -> str:
         "measures: docs/physics.md §9.3"
     )
     lines.append(format_table(summary["analysis"]))
+    if "mpe_note" in summary:
+        lines.append("note: " + summary["mpe_note"])
     return "\n".join(lines)
