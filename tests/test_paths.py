@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydromanip.errors import InputError, TrajectoryError
+from hydromanip.errors import ConfigError, InputError, TrajectoryError
 from hydromanip.io.joint_log import read_waypoints
 from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
@@ -191,3 +191,115 @@ def test_waypoint_out_of_reach_on_the_command_line_is_one_line(tmp_path, capsys)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1, err
     assert "the path leaves the workspace" in err and err.rstrip().endswith("(options: --path)")
+
+
+def _about_z(angles: np.ndarray) -> np.ndarray:
+    """Unit quaternions (qx, qy, qz, qw) of rotations by ``angles`` [rad] about z."""
+    return np.column_stack(
+        [np.zeros_like(angles), np.zeros_like(angles), np.sin(angles / 2), np.cos(angles / 2)]
+    )
+
+
+@pytest.mark.parametrize("closed", [False, True], ids=["open", "closed"])
+def test_orientation_waypoints_at_a_constant_rate_give_that_rotation(closed):
+    # waypoints at equal steps of time and angle about one axis: the C2 rotation spline of
+    # such data is the uniform rotation itself (its rotation vectors are linear in time), so
+    # R(t) = Rz(w t), omega = (0, 0, w) and alpha = 0 to round-off (~1e-15 per operation on
+    # numbers of order 1: 1e-12 leaves room for the spline's solve over the padded laps)
+    k, w = 9, 0.8
+    t = np.linspace(0.0, 2 * np.pi / w if closed else 2.0, k)
+    x = np.column_stack([0.8 + 0.05 * np.cos(w * t), 0.05 * np.sin(w * t), np.zeros(k)])
+    if not closed:
+        x[:, 0] += 0.01 * t  # an open path
+    path = WaypointPath(t=t, x=x, quat=_about_z(w * t))
+    assert path.periodic is closed
+    s = np.linspace(0.0, t[-1], 101)
+    R, omega, alpha = path.orientation(s)
+    c, sn = np.cos(w * s), np.sin(w * s)
+    expected = np.zeros((len(s), 3, 3))
+    expected[:, 0, 0], expected[:, 0, 1], expected[:, 1, 0], expected[:, 1, 1] = c, -sn, sn, c
+    expected[:, 2, 2] = 1.0
+    np.testing.assert_allclose(R, expected, atol=1e-12)
+    np.testing.assert_allclose(omega, np.tile([0.0, 0.0, w], (len(s), 1)), atol=1e-12)
+    np.testing.assert_allclose(alpha, 0.0, atol=1e-12)
+
+
+def test_closed_orientation_path_continues_across_the_end():
+    # a closed path's rotation spline is periodic: R, omega and alpha just before the end of
+    # a lap equal those at its start (to the spline's round-off and the 1e-9 s offset times
+    # the rates, ~1e-9)
+    k = 7
+    t = np.linspace(0.0, 3.0, k)
+    rng = np.random.default_rng(7)
+    angles = np.append(rng.uniform(-0.5, 0.5, k - 1), 0.0)
+    angles[0] = 0.0
+    x = np.column_stack([0.8 + 0.05 * np.cos(t), 0.05 * np.sin(2 * t), np.zeros(k)])
+    x[-1] = x[0]
+    path = WaypointPath(t=t, x=x, quat=_about_z(angles))
+    before, after = path.orientation([3.0 - 1e-9]), path.orientation([0.0])
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-7)
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("t,x,y,z,qx,qy,qz\n0,0.8,0,0,0,0,0\n1,0.8,0.1,0,0,0,0\n", "no column qw"),
+        ("t,x,y,z,qx,qy,qz,qw\n0,0.8,0,0,0,0,0,2\n1,0.8,0.1,0,0,0,0,1\n", "norm 2, not 1"),
+        (
+            "t,x,y,z,qx,qy,qz,qw\n0,0.8,0,0,0,0,0,1\n1,0.8,0.1,0,0,0,0,1\n2,0.8,0,0,0,0,1,0\n",
+            "must end in its first orientation",
+        ),
+    ],
+)
+def test_bad_orientation_columns_are_one_line_errors(text, fragment, tmp_path):
+    path = tmp_path / "w.csv"
+    path.write_text(text)
+    with pytest.raises(InputError) as exc:
+        read_waypoints(path)
+    assert fragment in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_orientation_waypoints_need_orientation_rows(paper_arm):
+    t = np.array([0.0, 1.0, 2.0])
+    x = np.array([[0.8, 0.0, 0.0], [0.8, 0.05, 0.0], [0.8, 0.1, 0.0]])
+    path = WaypointPath(t=t, x=x, quat=_about_z(np.array([0.0, 0.1, 0.2])))
+    with pytest.raises(ConfigError, match="has no orientation axes"):
+        track(paper_arm, path)
+
+
+def test_a_six_axis_task_follows_the_orientation_waypoints():
+    # ur5 (6 joints) on a closed path with a swinging tool: the forward kinematics of the
+    # tracked q matches the rotation spline's R_ref and the path's x_ref at every sample to
+    # the tracker's error (RK4 at 2 ms: ~1e-11; 1e-8 rad and m leave room for any LAPACK)
+    pytest.importorskip("example_robot_data")
+    import pinocchio as pin
+
+    from hydromanip.model.actuators import ActuatorConfig
+
+    arm = build_arm(load_robot("ur5"), ActuatorConfig())
+    q_home = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.3])
+    pin.framesForwardKinematics(arm.model, arm.data, q_home)
+    pose = arm.data.oMf[arm.robot.ee_id]
+    k, T = 9, 4.0
+    t = np.linspace(0.0, T, k)
+    phase = 2 * np.pi * t / T
+    x = pose.translation + 0.04 * np.column_stack([np.sin(phase), 1 - np.cos(phase), 0 * t])
+    x[-1] = x[0]
+    swing = 0.25 * np.sin(phase)
+    swing[-1] = swing[0]
+    from scipy.spatial.transform import Rotation
+
+    R_way = Rotation.from_rotvec(np.column_stack([0 * t, 0 * t, swing])) * Rotation.from_matrix(
+        pose.rotation
+    )
+    path = WaypointPath(t=t, x=x, quat=R_way.as_quat(), rate=250.0)
+    traj = track(arm, path, Task("xyzrxryrz"), q0=q_home)
+    R_ref = path.orientation(traj.t)[0]
+    worst_angle = worst_distance = 0.0
+    for q, R, x_ref in zip(traj.q, R_ref, traj.x_ref, strict=True):
+        pin.framesForwardKinematics(arm.model, arm.data, q)
+        oMf = arm.data.oMf[arm.robot.ee_id]
+        worst_angle = max(worst_angle, np.linalg.norm(pin.log3(R @ oMf.rotation.T)))
+        worst_distance = max(worst_distance, np.linalg.norm(oMf.translation - x_ref))
+    assert worst_angle < 1e-8 and worst_distance < 1e-8

@@ -17,7 +17,7 @@ from hydromanip.errors import InputError
 from hydromanip.physics.joint_motion import JointLog
 from hydromanip.physics.paths import WaypointPath, check_times
 
-#: Columns of a waypoint file, and the orientation columns this version does not take.
+#: Columns of a waypoint file, and its optional orientation columns (a unit quaternion).
 WAYPOINT_COLUMNS, ORIENTATION_COLUMNS = ("t", "x", "y", "z"), ("qx", "qy", "qz", "qw")
 #: Optional per-joint columns of a joint log: rate, acceleration, cap and rod pressure.
 JOINT_PREFIXES = ("d_", "dd_", "pA_", "pB_")
@@ -80,20 +80,20 @@ def read_waypoints(path: str | Path, rate: float = 500.0) -> WaypointPath:
     """The :class:`hydromanip.physics.paths.WaypointPath` of a ``t,x,y,z`` file [s, m]."""
     path = Path(path)
     names, values, rows = read_table(path, "path")
-    if any(c in names for c in ORIENTATION_COLUMNS):
-        raise InputError(
-            f"{path}: orientation columns ({', '.join(ORIENTATION_COLUMNS)}) are not supported "
-            "yet; give positions only (t, x, y, z)",
-            params=("path",),
-        )
-    extra = [c for c in names if c not in WAYPOINT_COLUMNS]
-    missing = [c for c in WAYPOINT_COLUMNS if c not in names]
+    oriented = any(c in names for c in ORIENTATION_COLUMNS)
+    expected = WAYPOINT_COLUMNS + (ORIENTATION_COLUMNS if oriented else ())
+    extra = [c for c in names if c not in expected]
+    missing = [c for c in expected if c not in names]
     if extra or missing:
         what = f"unknown column {extra[0]!r}" if extra else f"no column {missing[0]}"
-        raise InputError(f"{path}: {what}; expected columns t, x, y, z", params=("path",))
+        raise InputError(
+            f"{path}: {what}; expected columns t, x, y, z and optionally all of qx, qy, qz, qw",
+            params=("path",),
+        )
     t = _times(path, names, values, rows, "path")
     x = values[:, [names.index(c) for c in "xyz"]]
-    return WaypointPath(t=t, x=x, rate=rate, source=str(path))
+    quat = values[:, [names.index(c) for c in ORIENTATION_COLUMNS]] if oriented else None
+    return WaypointPath(t=t, x=x, rate=rate, source=str(path), quat=quat)
 
 
 def _is_prismatic(model, j: int) -> bool:

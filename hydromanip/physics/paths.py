@@ -91,6 +91,12 @@ class Path(Protocol):
 
     def probe_times(self, points: int) -> np.ndarray: ...
 
+    def orientation(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The end effector's orientation R (N, 3, 3), angular velocity and acceleration
+        [rad/s, rad/s^2] (N, 3) each, in the world frame, at times ``t``; None where the path
+        prescribes none (the tracker then holds the start orientation on orientation rows)."""
+        ...
+
 
 @dataclass(frozen=True)
 class Circle:
@@ -176,9 +182,61 @@ class Circle:
         ddx = -(w**2) * r * (c * e1 + s * e2)
         return x, dx, ddx
 
+    def orientation(self, t) -> None:
+        """None: a circle prescribes positions only."""
+        return None
+
 
 #: Distance [m] within which the last waypoint equal to the first closes the path.
 CLOSED_TOL = 1e-9
+
+#: How far [-] a unit quaternion's norm may be from 1 (it is then normalised).
+QUATERNION_TOL = 1e-6
+
+#: Waypoints of the laps repeated before and after a closed path's own for its rotation
+#: spline: a cubic spline's end conditions act on the waypoints inward by a factor ~2 - sqrt(3)
+#: = 0.27 per waypoint, so that 30 waypoints make them < 1e-16 where the lap is read.
+_ROTATION_PADDING = 30
+
+
+def _rotation_spline(s: np.ndarray, quat: np.ndarray, closed: bool, source: str, params):
+    """scipy's RotationSpline (C2: continuous angular velocity and acceleration) through unit
+    quaternions ``quat`` (K, 4), scalar last, at times ``s`` [s]; for a closed path the laps
+    around it are included (:data:`_ROTATION_PADDING`)."""
+    from scipy.spatial.transform import Rotation, RotationSpline
+
+    quat = np.array(quat, dtype=float)
+    if quat.shape != (len(s), 4) or not np.all(np.isfinite(quat)):
+        raise InputError(
+            f"{source}: expected finite (K, 4) quaternions qx, qy, qz, qw for K times, got "
+            f"{quat.shape}",
+            params=params,
+        )
+    norm = np.linalg.norm(quat, axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1) > QUATERNION_TOL)
+    if len(bad):
+        raise InputError(
+            f"{source}: waypoint {bad[0] + 1}'s quaternion has norm {norm[bad[0]]:.6g}, not 1 "
+            f"(within {QUATERNION_TOL:g}); give unit quaternions (qx, qy, qz, qw)",
+            params=params,
+        )
+    rot = Rotation.from_quat(quat / norm[:, None])
+    if not closed:
+        return RotationSpline(s, rot)
+    turn = (rot[-1] * rot[0].inv()).magnitude()
+    if turn > 1e-9:
+        raise InputError(
+            f"{source}: a closed path must end in its first orientation, but the last "
+            f"waypoint's is turned {turn:.3g} rad from it; repeat the first quaternion",
+            params=params,
+        )
+    T, lap = s[-1], len(s) - 1
+    pad = math.ceil(_ROTATION_PADDING / lap)
+    k = np.arange(-pad, pad + 1)
+    times = (k[:, None] * T + s[None, :-1]).ravel()
+    times = np.append(times, (pad + 1) * T)
+    quats = np.tile(rot[:-1].as_quat(), (len(k), 1))
+    return RotationSpline(times, Rotation.from_quat(np.vstack([quats, quats[:1]])))
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,6 +258,10 @@ class WaypointPath:
         rate: Sampling rate [Hz].
         laps: Laps of a closed path (an open path has one).
         source: Where the waypoints came from (messages).
+        quat: Optional end-effector orientations, unit quaternions (qx, qy, qz, qw) in the
+            world frame, shape (K, 4), for tasks with orientation rows: interpolated by
+            scipy's RotationSpline (C2 in time: continuous angular velocity and
+            acceleration); a closed path must end in its first orientation.
     """
 
     t: np.ndarray
@@ -207,7 +269,9 @@ class WaypointPath:
     rate: float = 500.0
     laps: int = 1
     source: str = "the waypoints"
+    quat: np.ndarray | None = None
     _spline: object = field(init=False, repr=False)
+    _rotation: object = field(init=False, repr=False)
 
     name = "path"
     fix = "move the waypoints"
@@ -255,6 +319,10 @@ class WaypointPath:
         object.__setattr__(self, "t", s)
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "_spline", CubicSpline(s, x, axis=0, bc_type=bc))
+        rotation = None
+        if self.quat is not None:
+            rotation = _rotation_spline(s, self.quat, closed, self.source, self.params)
+        object.__setattr__(self, "_rotation", rotation)
 
     def samples_per_lap_of(self, duration: float, closed: bool) -> int:
         """Samples of a lap (closed: the end excluded) or of the whole open path (both ends)."""
@@ -287,6 +355,20 @@ class WaypointPath:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         sp = self._spline
         return sp(t), sp(t, 1), sp(t, 2)
+
+    def orientation(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """R (N, 3, 3), angular velocity [rad/s] and acceleration [rad/s^2] (N, 3) in the world
+        frame at ``t`` [s] (periodic beyond a closed path's lap); None without ``quat``.
+        scipy's spline gives the rates in the moving frame: omega = R omega_body, and
+        alpha = R alpha_body (d/dt (R omega_body) = R (omega_body x omega_body + alpha_body))."""
+        if self._rotation is None:
+            return None
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.periodic:
+            t = np.mod(t, self.period)
+        sp = self._rotation
+        R = sp(t).as_matrix()
+        return R, np.einsum("nij,nj->ni", R, sp(t, 1)), np.einsum("nij,nj->ni", R, sp(t, 2))
 
     def probe_times(self, points: int) -> np.ndarray:
         """Where the reach is checked [s]: every waypoint and the midpoints between them

@@ -3,6 +3,7 @@ waypoint spline) by resolved-rate IK with RK4."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 from collections.abc import Callable
@@ -321,6 +322,61 @@ def _rate_derivative(arm, fid, q, dq, J, rows, w, b, db, z, dz, solve) -> np.nda
     return dJp @ b + Jp @ db + dN @ z + N @ dz
 
 
+def _pose_newton(arm: Arm, ee, x_ref, R_ref, rows: list[int], q: np.ndarray, iterations=50):
+    """Gauss-Newton from ``q`` on the pose error (x_ref - x, log3(R_ref R^T)) on ``rows``
+    (least-norm steps for a redundant arm): (q, sigma_min of the task Jacobian there), or None
+    if it does not converge to 1e-12."""
+    for _ in range(iterations):
+        x, R, J6 = ee(q)
+        e = np.concatenate([x_ref - x, pin.log3(R_ref @ R.T)])[rows]
+        if np.abs(e).max() < 1e-12:
+            return q, np.linalg.svd(J6[rows], compute_uv=False)[-1]
+        q = pin.integrate(arm.model, q, np.linalg.lstsq(J6[rows], e, rcond=None)[0])
+    return None
+
+
+def _pose_starts(arm: Arm, path: Path, task: Task, q: np.ndarray, seeds: int = 200):
+    """The start configurations that put the end effector at the path's first position and
+    orientation on the task's rows, inside the joint limits: the distinct solutions Newton
+    finds from ``q`` (the position's IK), mid-range and seeded random starts (the 8 branches
+    of a 6-joint arm need ~200 to be found: ~0.3 s), farthest from a singularity first (the
+    largest smallest singular value of the task Jacobian), at most _POSE_TRIES of them."""
+    ee, rows = _EndEffector(arm), list(task.rows)
+    x_ref, R_ref = path.reference(0.0)[0][0], path.orientation(0.0)[0][0]
+    finite, mid, _ = _limits(arm)
+    rng = np.random.default_rng(0)
+    box = (np.where(finite, arm.lower, -np.pi), np.where(finite, arm.upper, np.pi))
+    starts = [q, mid] + [rng.uniform(*box) for _ in range(seeds)]
+    found = [_pose_newton(arm, ee, x_ref, R_ref, rows, s) for s in starts]
+    inside = [f for f in found if f is not None and _inside(arm, f[0])]
+    if not inside:
+        raise TrajectoryError(
+            f"the {path.name}'s first pose (position and orientation) is not reachable within "
+            f"the joint limits on the task axes {task.axes}; {path.fix}",
+            params=path.params,
+        )
+    distinct: list[tuple[np.ndarray, float]] = []
+    for q_k, sigma in sorted(inside, key=lambda f: -f[1]):
+        if all(np.abs(q_k - d[0]).max() > 1e-6 for d in distinct):
+            distinct.append((q_k, sigma))
+    return [d[0] for d in distinct[:_POSE_TRIES]]
+
+
+#: The most start configurations :func:`track` tries for a path with orientations.
+_POSE_TRIES = 8
+
+
+def _track_from_poses(arm: Arm, path: Path, task: Task, gain: float, options: dict):
+    """:func:`track` of a path with orientations from the first of :func:`_pose_starts` that
+    the arm can follow it from (a start sets the branch of the inverse kinematics; one branch
+    may meet a singularity where another does not); the last failure's error if none can."""
+    *others, last = _pose_starts(arm, path, task, check_reachable(arm, path, task.rows))
+    for q0 in others:
+        with contextlib.suppress(TrajectoryError):
+            return track(arm, path, task, gain, q0, **options)
+    return track(arm, path, task, gain, last, **options)
+
+
 def _index(idx: list[int] | tuple[int, ...]):
     """A slice for consecutive indices (cheaper to apply than a list), else the list."""
     idx = list(idx)
@@ -337,6 +393,12 @@ def _check_task(arm: Arm, path: Path, task: Task) -> None:
         raise TrajectoryError(
             f"the task has {len(rows)} axes ({task.axes}) but the arm has only {nv} joints: it "
             "cannot follow a general path; choose fewer task axes (e.g. xz for a planar arm)",
+            params=("task_axes",),
+        )
+    if path.orientation(0.0) is not None and max(rows) < 3:
+        raise ConfigError(
+            f"the {path.name} gives orientations but the task ({task.axes}) has no orientation "
+            "axes; add rx, ry, rz (e.g. xyzrxryrz) or leave the orientation out",
             params=("task_axes",),
         )
     pos = {r for r in rows if r < 3}
@@ -619,6 +681,9 @@ def track(
     """
     task = task or Task()
     _check_task(arm, path, task)
+    if q0 is None and max(task.rows) >= 3 and path.orientation(0.0) is not None:
+        options = {"per_step": per_step, "polish": polish, "progress": progress}
+        return _track_from_poses(arm, path, task, gain, options)
     model = arm.model
     rows, w = _index(task.rows), task.weights
     lin = [i for i, r in enumerate(task.rows) if r < 3]
@@ -649,15 +714,23 @@ def track(
     if q0 is None:
         q0 = check_reachable(arm, path, task.rows)
     q0 = np.asarray(q0, float)
+    has_ang = len(ang_rows_list) > 0
+    oriented = has_ang and path.orientation(0.0) is not None
     R0 = ee(q0)[1].copy()
     # The reference at every sample and the one after the last, once.
-    full = path.reference(np.arange(N + 1) / path.rate)
-    has_ang = len(ang_rows_list) > 0
+    t_full = np.arange(N + 1) / path.rate
+    full = path.reference(t_full)
+    rot_full = path.orientation(t_full) if oriented else None
+    p = sum(r < 3 for r in task.rows)  # position rows, first in the feedforward
 
-    def feed(ref):
+    def feed(ref, rot=None):
         """dx_ref + k x_ref on the position rows: the part of the rate law's right-hand side
-        known before x."""
-        return ref[1][:, pos_rows] + gain * ref[0][:, pos_rows]
+        known before x; with a prescribed orientation, omega_ref and R_ref (flattened) after
+        it."""
+        c = ref[1][:, pos_rows] + gain * ref[0][:, pos_rows]
+        if rot is None:
+            return c
+        return np.concatenate([c, rot[1], rot[0].reshape(-1, 9)], axis=1)
 
     # q + v where q is a plain vector (as fast as pin.integrate, and exact), else integrate
     advance = np.add if _vector_space(arm) else functools.partial(pin.integrate, model)
@@ -668,8 +741,11 @@ def track(
         if not has_ang:
             return c - gain * x[pos_rows]
         b = np.empty(m)
-        b[lin] = c - gain * x[pos_rows]
-        b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
+        b[lin] = c[:p] - gain * x[pos_rows]
+        if oriented:  # omega_ref + k log3(R_ref R^T)
+            b[ang] = (c[p : p + 3] + gain * pin.log3(c[p + 3 :].reshape(3, 3) @ R.T))[ang_rows]
+        else:
+            b[ang] = gain * pin.log3(R0 @ R.T)[ang_rows]
         return b * w
 
     def f(c, qk):
@@ -682,8 +758,9 @@ def track(
         ends, in sample intervals), the cubic Hermite dense output between them; reported as
         the ``span`` of the whole tracking's progress."""
         M, tn = len(lap_nodes) - 1, lap_nodes / path.rate
-        cn = feed(path.reference(tn))  # the feedforward at the step ends and midpoints
-        cm = feed(path.reference((tn[:-1] + tn[1:]) / 2))
+        tm = (tn[:-1] + tn[1:]) / 2  # the feedforward at the step ends and midpoints
+        cn = feed(path.reference(tn), path.orientation(tn) if oriented else None)
+        cm = feed(path.reference(tm), path.orientation(tm) if oriented else None)
         H = np.diff(tn)
 
         def step(j, q):
@@ -741,7 +818,9 @@ def track(
     err, damped = np.empty(N), np.zeros(N, dtype=bool)
     vel_ref, acc_ref = np.zeros((N, m)), np.zeros((N, m))
     vel_ref[:, lin], acc_ref[:, lin] = dx_ref[:, pos_rows], ddx_ref[:, pos_rows]
-    c_ref = feed(full)
+    if oriented:
+        vel_ref[:, ang], acc_ref[:, ang] = rot_full[1][:N, ang_rows], rot_full[2][:N, ang_rows]
+    c_ref = feed(full, rot_full)
     per_sample = np.ones(N, dtype=bool)
     if square_position:
         pos = list(task.rows)
@@ -757,7 +836,8 @@ def track(
         dQ[k] = solve(J, b, z)
         damped[k] = solve.damped
         # d/dt of the rate law's right-hand side (exact on linear rows; on angular rows
-        # d/dt log3(R_0 R^T) = -omega at zero orientation error) and of the posture term.
+        # d/dt log3(R_ref R^T) = omega_ref - omega at zero orientation error, omega_ref = 0
+        # where the start orientation is held) and of the posture term.
         db = w * acc_ref[k] + gain * (w * vel_ref[k] - J @ dQ[k])
         dz = None if z is None else -_POSTURE_GAIN * np.where(solve.finite, dQ[k], 0.0)
         ddQ[k] = _rate_derivative(arm, ee.fid, Q[k], dQ[k], J, rows, w, b, db, z, dz, solve)
