@@ -40,6 +40,7 @@ from hydromanip.physics.measures import MEASURE_NAMES
 from hydromanip.physics.trajectory import Circle, Task
 from hydromanip.studies.correlation import PAPER_TABLE2, pearson, spearman
 from hydromanip.studies.optimize import Box, Candidate, Evaluator, SearchSettings, workspace_box
+from hydromanip.studies.reach_bound import ReachBound, reach_bound
 
 #: Placements evaluated per batch (a multiple of the Sobol base 2; a batch is one map of the
 #: worker pool).
@@ -59,9 +60,11 @@ class StudySettings:
         max_draws: Largest number of Sobol points evaluated per drive.
         drives: Drive names of :data:`hydromanip.physics.drives.DRIVE_KINDS`.
         workers: Processes evaluating placements (1: in this process).
+        screen: Reject placements out of the arm's feasible reach without evaluating them
+            (:mod:`hydromanip.studies.reach_bound`; the sample is the same either way).
     """
 
-    n: int = 200
+    n: int = 500
     search_rate: float = 50.0
     tilt_deg: float = 0.0
     seed: int = 0
@@ -69,6 +72,7 @@ class StudySettings:
     max_draws: int = 1 << 15
     drives: tuple[str, ...] = ("constant_pressure",)
     workers: int = 1
+    screen: bool = True
 
     def __post_init__(self):
         for name, low in (("n", 3), ("resamples", 2), ("max_draws", 1), ("workers", 1)):
@@ -108,7 +112,8 @@ class DriveSample:
         candidates: The ``n`` accepted (feasible) placements.
         draws: Sobol points evaluated to find them (whole batches of :data:`BATCH`, so
             ``n / draws`` slightly understates the feasible share).
-        reachable: How many of those the arm could follow.
+        reachable: How many of the evaluated ones the arm could follow.
+        screened: Points rejected by the reach bound without an evaluation.
         energy: Energy per lap from the source [J], (n,).
         measures: Lap mean of each measure, (n,) each (inf where a sample is singular).
     """
@@ -117,6 +122,7 @@ class DriveSample:
     candidates: list[Candidate]
     draws: int
     reachable: int
+    screened: int
     energy: np.ndarray
     measures: dict[str, np.ndarray]
 
@@ -133,11 +139,24 @@ def sobol_points(bounds: Sequence[tuple[float, float]], start: int, count: int, 
     return lo + sobol.random(count) * (hi - lo)
 
 
-def sample_feasible(ev: Evaluator, n: int, seed: int, max_draws: int, bar=None) -> tuple:
+def sample_feasible(
+    ev: Evaluator, n: int, seed: int, max_draws: int, bar=None, screen=None
+) -> tuple:
     """The first ``n`` feasible placements of the Sobol sequence over ``ev.bounds()``.
 
+    Args:
+        ev: Evaluates placements (parameter vectors) into candidates.
+        n: Feasible placements wanted.
+        seed: Seed of the sequence's scrambling.
+        max_draws: Largest number of points drawn.
+        bar: Progress bar, advanced by one per accepted placement.
+        screen: Optional test of points (count, dim) -> (count,) bool, True where a point is
+            surely infeasible (:func:`screen_of`); those are rejected without an evaluation,
+            so it must never reject a feasible point (the sample is then the same).
+
     Returns:
-        (accepted candidates, points drawn, reachable count).
+        (accepted candidates, points drawn, reachable count among the evaluated, points
+        rejected by ``screen``).
 
     Raises:
         HydromanipError: Fewer than ``n`` feasible placements in ``max_draws`` points.
@@ -148,12 +167,18 @@ def sample_feasible(ev: Evaluator, n: int, seed: int, max_draws: int, bar=None) 
             params=("box", "tilt"),
         )
     accepted: list[Candidate] = []
-    drawn = reachable = 0
+    drawn = reachable = screened = 0
     while len(accepted) < n and drawn < max_draws:
-        count = min(BATCH, max_draws - drawn)
-        pts = sobol_points(ev.bounds(), drawn, count, seed)
-        for c in ev.evaluate(pts, "study"):
-            drawn += 1
+        # Points in sequence order until a batch of BATCH survives the screen.
+        pending = []
+        while len(pending) < BATCH and drawn < max_draws:
+            count = min(BATCH, max_draws - drawn)
+            pts = sobol_points(ev.bounds(), drawn, count, seed)
+            drawn += count
+            out = np.zeros(count, bool) if screen is None else screen(pts)
+            screened += int(out.sum())
+            pending.extend(pts[~out])
+        for c in ev.evaluate(np.array(pending).reshape(-1, ev.dim), "study"):
             reachable += c.reachable
             if c.feasible and len(accepted) < n:
                 accepted.append(c)
@@ -161,11 +186,29 @@ def sample_feasible(ev: Evaluator, n: int, seed: int, max_draws: int, bar=None) 
                     bar.update(1)
     if len(accepted) < n:
         raise HydromanipError(
-            f"only {len(accepted)} of {n} feasible placements in {drawn} draws ({reachable} "
-            "reachable); lower n, widen the box, reduce the radius or raise max_draws",
+            f"only {len(accepted)} of {n} feasible placements in {drawn} draws ({screened} out "
+            f"of reach, {reachable} reachable); lower n, widen the box, reduce the radius or raise max_draws",
             params=("n", "box", "radius"),
         )
-    return accepted, drawn, reachable
+    return accepted, drawn, reachable, screened
+
+
+def screen_of(ev: Evaluator, bound: ReachBound | None):
+    """The screen of :func:`sample_feasible` from a :class:`ReachBound`: a placement whose
+    circle has a sample (at the evaluation's rate) out of feasible reach is infeasible for
+    every drive; None without a bound."""
+    if bound is None:
+        return None
+
+    def screen(pts: np.ndarray) -> np.ndarray:
+        paths = []
+        for p in pts:
+            center, _, normal = ev.placement(p)
+            circle = replace(ev.search, center=center, normal=normal)
+            paths.append(circle.reference(circle.times())[0])
+        return bound.outside(np.array(paths))
+
+    return screen
 
 
 def run_drive(
@@ -176,19 +219,21 @@ def run_drive(
     drive: str,
     task: Task | None = None,
     bar=None,
+    bound: ReachBound | None = None,
 ) -> DriveSample:
-    """Sample ``settings.n`` feasible placements of ``template`` for ``drive``."""
+    """Sample ``settings.n`` feasible placements of ``template`` for ``drive`` (placements out
+    of the feasible reach of ``bound`` rejected unevaluated)."""
     ev = Evaluator(with_drive(arm, drive), template, box, settings.search(), task)
     ev.start_workers()
     try:
-        cands, drawn, reachable = sample_feasible(
-            ev, settings.n, settings.seed, settings.max_draws, bar
+        cands, drawn, reachable, screened = sample_feasible(
+            ev, settings.n, settings.seed, settings.max_draws, bar, screen_of(ev, bound)
         )
     finally:
         ev.stop_workers()
     energy = np.array([c.energy for c in cands])
     measures = {m: np.array([c.measures[m] for c in cands]) for m in MEASURE_NAMES}
-    return DriveSample(drive, cands, drawn, reachable, energy, measures)
+    return DriveSample(drive, cands, drawn, reachable, screened, energy, measures)
 
 
 # --- statistics ---------------------------------------------------------------------------
@@ -302,6 +347,8 @@ class StudyResult:
             drives[name] = {
                 "n": len(d.candidates),
                 "draws": d.draws,
+                "screened": d.screened,
+                "evaluated": d.draws - d.screened,
                 "reachable": d.reachable,
                 "acceptance": len(d.candidates) / d.draws,
                 "energy_per_lap_J": {
@@ -331,6 +378,10 @@ class StudyResult:
                     "tilt_max_deg": s.tilt_deg,
                     "sequence": "scrambled Sobol (scipy.stats.qmc.Sobol), rejection of "
                     "infeasible placements, the first n feasible in sequence order",
+                    "screen": "placements with a circle sample out of the arm's feasible reach "
+                    "(hydromanip.studies.reach_bound) rejected without an evaluation"
+                    if s.screen
+                    else None,
                     "seed": s.seed,
                     "evaluation_rate_Hz": self.search_circle.rate,
                     "evaluation_laps": self.search_circle.laps,
@@ -373,6 +424,7 @@ def run_study(
     settings = settings or StudySettings()
     task = task or Task()
     box = box or workspace_box(arm, template, task, seed=settings.seed)
+    bound = reach_bound(arm, task) if settings.screen else None
     bar = None
     if progress:
         from tqdm import tqdm
@@ -381,7 +433,8 @@ def run_study(
         bar = tqdm(total=total, desc="feasible placements", unit="placement", leave=False)
     try:
         samples = {
-            d: run_drive(arm, template, box, settings, d, task, bar) for d in settings.drives
+            d: run_drive(arm, template, box, settings, d, task, bar, bound)
+            for d in settings.drives
         }
     finally:
         if bar is not None:
