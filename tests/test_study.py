@@ -6,7 +6,10 @@ case."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from dataclasses import replace
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -23,20 +26,28 @@ from hydromanip import (
     load_robot,
 )
 from hydromanip.cli import main
+from hydromanip.physics.kinematics import evaluate
 from hydromanip.physics.measures import MEASURE_NAMES
+from hydromanip.physics.trajectory import Task
 from hydromanip.studies.correlation import spearman
+from hydromanip.studies.optimize import Evaluator, workspace_box
+from hydromanip.studies.reach_bound import reach_bound
 from hydromanip.studies.reproduce import EQ24_VARIANTS, mpe_columns, reproduce
+from hydromanip.studies.sampling import configurations
 from hydromanip.studies.study import (
     StudySettings,
     choice_ratio,
     measure_stats,
     sample_feasible,
+    screen_of,
+    sobol_points,
     spearman_ci,
 )
 from hydromanip.studies.summary import summarise
 
 #: The corner of the feasible region where optimize's energy optimum lies (tests/test_optimize):
 #: a box where most placements are feasible, so the small study below is quick.
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CORNER_BOX = ["0.62", "0.72", "-0.25", "-0.15", "-0.32", "-0.26"]
 
 
@@ -131,7 +142,7 @@ class _Region:
 
 def test_accepted_placements_are_uniform_over_the_feasible_region():
     n = 1500
-    accepted, drawn, _ = sample_feasible(_Region(), n, seed=5, max_draws=1 << 14)
+    accepted, drawn, _, _ = sample_feasible(_Region(), n, seed=5, max_draws=1 << 14)
     pts = np.array([c.p for c in accepted])
     assert len(pts) == n and _Region.inside(pts).all()
     # Oracle: the marginal distributions of the region, from a fine grid (2000 x 4000 cells of
@@ -156,9 +167,86 @@ def test_accepted_placements_are_uniform_over_the_feasible_region():
 
 
 def test_the_sample_is_the_first_feasible_points_of_the_sequence():
-    a, _, _ = sample_feasible(_Region(), 10, seed=5, max_draws=1000)
-    b, _, _ = sample_feasible(_Region(), 20, seed=5, max_draws=1000)
+    a, _, _, _ = sample_feasible(_Region(), 10, seed=5, max_draws=1000)
+    b, _, _, _ = sample_feasible(_Region(), 20, seed=5, max_draws=1000)
     assert [tuple(c.p) for c in a] == [tuple(c.p) for c in b[:10]]
+
+
+def test_a_screen_that_rejects_only_infeasible_points_leaves_the_sample_unchanged():
+    def hole(pts):  # inside the inner circle of the band: infeasible
+        return np.hypot(pts[:, 0] - 0.2, pts[:, 1] - 0.6) < 0.3
+
+    plain, drawn, _, none = sample_feasible(_Region(), 300, seed=2, max_draws=1 << 12)
+    fast, _, _, screened = sample_feasible(_Region(), 300, seed=2, max_draws=1 << 12, screen=hole)
+    assert [tuple(c.p) for c in fast] == [tuple(c.p) for c in plain]
+    # The hole is pi 0.3^2 / 2 = 14 % of the box: about that share of the draws skipped.
+    assert none == 0 and screened == pytest.approx(0.14 * drawn, rel=0.25)
+
+
+# --- the reach bound: a placement it rejects is infeasible -------------------------------
+
+
+@pytest.fixture(scope="module")
+def planar():
+    return build_arm(
+        load_robot(str(EXAMPLES / "planar_2link.urdf")),
+        load_actuators(EXAMPLES / "planar_2link.toml"),
+    )
+
+
+@pytest.mark.parametrize("which", ["arm", "planar"])
+def test_the_reach_bounds_rates_bound_the_jacobian_and_moment_arms(which, request):
+    a = request.getfixturevalue(which)
+    bound = reach_bound(a, cells=1 << 10)
+    q = configurations(a, 5000, seed=4)
+    kin = evaluate(a, q)
+    # Oracle: Pinocchio's Jacobian columns and the moment arms dL/dq at random configurations
+    # never exceed the bounds (1e-12: rounding of the norms).
+    assert (np.linalg.norm(kin.J, axis=1) <= bound.rate + 1e-12).all()
+    arms = np.abs(kin.D[:, a.is_cylinder])
+    assert (arms <= bound.length_rate + 1e-12).all()
+
+
+@pytest.mark.parametrize("which", ["arm", "planar"])
+def test_no_configuration_within_the_limits_and_strokes_is_out_of_the_bound(which, request):
+    a = request.getfixturevalue(which)
+    task = Task("xz") if which == "planar" else Task()
+    # A coarse grid: the largest rho, the bound's claim tested where it is loosest.
+    bound = reach_bound(a, task, cells=1 << 12)
+    q = configurations(a, 50000, seed=8)
+    kin = evaluate(a, q)
+    cyl = a.is_cylinder
+    length, lo = kin.L[:, cyl], a.closed_length[cyl]
+    fits = ((length >= lo) & (length <= lo + a.stroke[cyl])).all(axis=1)
+    assert fits.sum() > 1000
+    # Oracle: forward kinematics of configurations that satisfy every limit: each end-effector
+    # position lies within rho of a kept cell centre's, so none is out of reach ...
+    assert not bound.outside(kin.x[fits][:, None, :]).any()
+    # ... while a point twice as far from the base as any reached one is.
+    far = 2 * np.abs(kin.x).max(axis=0) + 1.0
+    assert bound.outside(far[None, None, :]).all()
+
+
+def test_placements_the_screen_rejects_are_infeasible_when_evaluated(arm):
+    template = Circle()
+    box = workspace_box(arm, template, seed=0)
+    ev = Evaluator(arm, template, box, StudySettings(n=3, search_rate=25.0).search())
+    bound = reach_bound(arm, cells=1 << 16)
+    pts = sobol_points(ev.bounds(), 0, 64, seed=0)
+    out = screen_of(ev, bound)(pts)
+    assert 0 < out.sum() < len(pts)
+
+    def overshoot(p):  # how far the circle's farthest sample lies from the kept centres
+        center, _, normal = ev.placement(p)
+        circle = replace(ev.search, center=center, normal=normal)
+        return bound.tree.query(circle.reference(circle.times())[0])[0].max()
+
+    # Oracle: the full evaluation (analyse_circle) of the rejected placements nearest the
+    # bound's edge, where an error in rho would first let a feasible placement be rejected.
+    edge = sorted(pts[out], key=overshoot)[:2]
+    assert overshoot(edge[0]) > bound.radius
+    for c in ev.evaluate(np.array(edge), "check"):
+        assert c.reachable and not c.feasible
 
 
 def test_too_few_feasible_placements_is_one_error():
@@ -215,10 +303,23 @@ def test_squared_semi_axes_square_the_ratios(default_run):
 # --- both commands on a small case --------------------------------------------------------
 
 
-def test_study_and_reproduce_commands_write_their_files(tmp_path, capsys):
-    out = tmp_path / "study"
-    argv = ["study", "--box", *CORNER_BOX, "--n", "8", "--search-rate", "25", "--workers", "1"]
-    assert main([*argv, "--resamples", "199", "--out", str(out), "--quiet"]) == 0
+def _script(name: str):
+    path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_study_and_reproduce_commands_write_their_files_and_the_readme_block(tmp_path, capsys):
+    # Both commands on a small case, run by the script that writes the README's block.
+    numbers = _script("study_numbers")
+    argv = ["--box", *CORNER_BOX, "--n", "8", "--planar-n", "0", "--drives", "constant_pressure"]
+    argv += ["--search-rate", "25", "--resamples", "199", "--reproduce=--laps 1 --rate 100"]
+    readme = tmp_path / "README.md"
+    readme.write_text(f"before\n{numbers.BEGIN}\nold\n{numbers.END}\nafter\n")
+    assert numbers.main([*argv, "--out", str(tmp_path), "--readme", str(readme)]) == 0
+    out, rep = tmp_path / "study", tmp_path / "reproduce"
     study = json.loads((out / "study.json").read_text())
     d = study["drives"]["constant_pressure"]
     assert d["n"] == 8 and d["draws"] >= 8
@@ -229,13 +330,17 @@ def test_study_and_reproduce_commands_write_their_files(tmp_path, capsys):
     assert d["best"]["energy_per_lap_J"] == d["energy_per_lap_J"]["min"]
     assert (out / "figures" / "energy_vs_measures_constant_pressure.png").stat().st_size > 0
     assert len((out / "placements.csv").read_text().splitlines()) == 9
-
-    rep = tmp_path / "rep"
-    assert main(["reproduce", "--laps", "1", "--rate", "100", "--out", str(rep)]) == 0
-    printed = capsys.readouterr().out
-    assert "readings reproduce the paper" in printed
     table = json.loads((rep / "reproduce.json").read_text())
     assert table["paper"]["mean_cc"] == 0.882 and len(table["readings"]) == 160
+
+    # The block quotes the commands and the files' numbers, and only it is replaced.
+    text = readme.read_text()
+    assert text.startswith("before\n") and text.endswith("after\n") and "old" not in text
+    assert "hydromanip study --n 8 --drives constant_pressure" in text
+    assert "hydromanip reproduce --laps 1 --rate 100" in text
+    iso = d["measures"]["mpe_isotropy"]
+    assert f"| MPE isotropy | {iso['spearman']:+.3f} [{iso['ci95'][0]:+.3f}," in text
+    assert f"{len(table['reproducing'])} of 160 readings reproduce both" in text
 
 
 def test_unknown_drive_exits_2_with_one_line(tmp_path, capsys):

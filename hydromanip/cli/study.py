@@ -42,8 +42,8 @@ def add_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--n",
         type=int,
-        default=200,
-        help="feasible placements per drive (default 200: ~2-4 min on a 2-core machine)",
+        default=500,
+        help="feasible placements per drive (default 500: ~1-2 min per drive on 2 cores)",
     )
     p.add_argument(
         "--drives",

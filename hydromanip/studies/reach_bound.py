@@ -53,10 +53,14 @@ class ReachBound:
             every kept centre's position is out of feasible reach.
         cells: Cells of the grid.
         kept: Cells that may hold a configuration within the strokes.
+        rate: Per joint coordinate, the bound c_j of |dx/dq_j| [m/rad, or 1 for prismatic].
+        length_rate: Per cylinder and joint coordinate, the bound d_j of |dL/dq_j|.
         tree: k-d tree of the kept centres' positions on ``rows``.
     """
 
     rows: tuple[int, ...]
+    rate: np.ndarray
+    length_rate: np.ndarray
     rho: float
     radius: float
     cells: int
@@ -156,12 +160,14 @@ def reach_bound(arm: Arm, task: Task | None = None, cells: int = CELLS) -> Reach
         idx = np.unravel_index(np.arange(start, min(start + CHUNK, np.prod(counts))), counts)
         q = np.stack([a[i] for a, i in zip(axes, idx, strict=True)], axis=1)
         kin = evaluate(arm, q, rows=rows)
-        L = kin.L[:, cyl]
-        kept.append(kin.x[((L >= low) & (L <= high)).all(axis=1)][:, list(rows)])
+        length = kin.L[:, cyl]
+        kept.append(kin.x[((length >= low) & (length <= high)).all(axis=1)][:, list(rows)])
     x = np.concatenate(kept)
     rho = float(c @ h)
     return ReachBound(
         rows=rows,
+        rate=c,
+        length_rate=d,
         rho=rho,
         radius=rho + TRACKING_TOLERANCE,
         cells=int(np.prod(counts)),

@@ -187,7 +187,8 @@ def sample_feasible(
     if len(accepted) < n:
         raise HydromanipError(
             f"only {len(accepted)} of {n} feasible placements in {drawn} draws ({screened} out "
-            f"of reach, {reachable} reachable); lower n, widen the box, reduce the radius or raise max_draws",
+            f"of reach, {reachable} reachable); lower n, widen the box, reduce the radius or "
+            "raise max_draws",
             params=("n", "box", "radius"),
         )
     return accepted, drawn, reachable, screened
@@ -433,8 +434,7 @@ def run_study(
         bar = tqdm(total=total, desc="feasible placements", unit="placement", leave=False)
     try:
         samples = {
-            d: run_drive(arm, template, box, settings, d, task, bar, bound)
-            for d in settings.drives
+            d: run_drive(arm, template, box, settings, d, task, bar, bound) for d in settings.drives
         }
     finally:
         if bar is not None:
