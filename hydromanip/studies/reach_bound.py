@@ -123,10 +123,12 @@ def _rates(arm: Arm, chain, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _grid(lo: np.ndarray, hi: np.ndarray, c: np.ndarray, cells: int) -> list[np.ndarray]:
     """Cell counts per joint in proportion to c_j (hi_j - lo_j) (each joint's share of rho),
-    with about ``cells`` cells in all; returns the centres on each joint."""
-    span = np.maximum(c * (hi - lo), 1e-12)
-    t = (cells / np.prod(span)) ** (1 / len(span))
-    counts = np.maximum(1, np.floor(span * t)).astype(int)
+    at most ``cells`` cells in all (one on a joint that does not move the end effector);
+    returns the centres on each joint."""
+    span = c * (hi - lo)
+    moving = span > 0
+    t = (cells / np.prod(span[moving])) ** (1 / max(1, moving.sum()))
+    counts = np.where(moving, np.maximum(1, np.floor(span * t)), 1).astype(int)
     return [lo[j] + (np.arange(k) + 0.5) * (hi[j] - lo[j]) / k for j, k in enumerate(counts)]
 
 
