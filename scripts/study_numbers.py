@@ -129,11 +129,13 @@ def reproduce_summary(table: dict) -> str:
     return "\n".join(lines)
 
 
-def block(commands: list[list[str]], studies: list[tuple[str, dict]], table: dict) -> str:
+def block(
+    commands: list[list[str]], studies: list[tuple[str, dict]], table: dict, commit: str
+) -> str:
     """The README block: the commands, the commit, each study's tables and reproduce's."""
     lines = [
         BEGIN,
-        f"Output of these commands at commit `{_commit()}` (`python scripts/study_numbers.py "
+        f"Output of these commands at commit `{commit}` (`python scripts/study_numbers.py "
         "--readme README.md` re-runs them and rewrites this block):",
         "",
         "```bash",
@@ -183,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, help="keep the results here (default: a temp dir)")
     parser.add_argument("--readme", type=Path, help="rewrite the block in this file")
     args = parser.parse_args(argv)
+    commit = _commit()  # the code that runs, before the runs
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp)
         common = ["--resamples", str(args.resamples), "--search-rate", args.search_rate]
@@ -201,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         if cli([*reproduce, "--out", str(out / "reproduce"), "--quiet"]) != 0:
             return 1
         table = json.loads((out / "reproduce" / "reproduce.json").read_text())
-    text = block([a for _, a, _ in runs] + [reproduce], studies, table)
+    text = block([a for _, a, _ in runs] + [reproduce], studies, table, commit)
     if args.readme:
         args.readme.write_text(replace_block(args.readme.read_text(), text))
         print(f"{args.readme} rewritten")
