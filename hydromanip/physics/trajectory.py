@@ -560,6 +560,10 @@ _NEWTON_ITERATIONS, _NEWTON_TOL, _NEWTON_ACCEPT = 8, 1e-14, 1e-12
 #: Largest change of a joint [rad or m] from its seed: any more and the solution found may
 #: lie on another branch of the inverse kinematics (the seed's own error is ~1e-5 rad).
 _BRANCH_TOL = 1e-3
+#: The largest tracking error |x - x_ref| [m] a run accepts; beyond it the arm cannot follow
+#: the path (docs/physics.md §4.2).
+TRACKING_TOLERANCE = 1e-3
+
 #: The share of the coarse RK4 pass in the progress of an exact tracking (the IK is the rest).
 _SEED_SHARE = 0.1
 
@@ -842,7 +846,7 @@ def track(
         dz = None if z is None else -_POSTURE_GAIN * np.where(solve.finite, dQ[k], 0.0)
         ddQ[k] = _rate_derivative(arm, ee.fid, Q[k], dQ[k], J, rows, w, b, db, z, dz, solve)
     worst = int(np.argmax(err))
-    if err[worst] > 1e-3:
+    if err[worst] > TRACKING_TOLERANCE:
         h, h_max = float(np.diff(fine_nodes).max()) / path.rate, _longest_step(path)
         if h * gain > _RK4_STABLE:  # the feedback's decay e^(-k t) is unstable under RK4
             cause = (

@@ -31,12 +31,8 @@ import numpy as np
 
 from hydromanip.model.arm import Arm
 from hydromanip.physics.kinematics import CHUNK, chain_of, evaluate
-from hydromanip.physics.trajectory import Task
+from hydromanip.physics.trajectory import TRACKING_TOLERANCE, Task
 from hydromanip.studies.sampling import joint_box
-
-#: Largest distance [m] of a tracked sample from its reference point: ``track`` raises a
-#: TrajectoryError above it (physics/trajectory.py, "the arm cannot follow").
-TRACKING_TOLERANCE = 1e-3
 
 #: Grid cells over the joint box (the bound's rho falls as cells^(-1/nq)).
 CELLS = 1 << 20
