@@ -373,3 +373,42 @@ def test_draw_all_keeps_the_order_of_the_jobs(tmp_path):
     with fork_pool() as pool:
         assert plots.draw_all(_write_after, jobs, pool) == [tmp_path / "slow", tmp_path / "quick"]
     assert plots.draw_all(_write_after, jobs) == [tmp_path / "slow", tmp_path / "quick"]
+
+
+def _long(ts: dict[str, np.ndarray], times: int) -> dict[str, np.ndarray]:
+    """ts repeated ``times`` times, t continued (a long run of the same signals)."""
+    long = {k: np.tile(v, times) for k, v in ts.items()}
+    long["t"] = np.arange(N_SAMPLES * times) * 0.016
+    return long
+
+
+def test_a_long_run_is_drawn_from_at_most_the_figure_samples_and_keeps_a_lone_infeasible_one(
+    ts3,
+):
+    times = 2 * plots.FIGURE_SAMPLES // N_SAMPLES + 1  # > 2 x FIGURE_SAMPLES samples
+    long = _long({**ts3, "feasible": np.ones(N_SAMPLES)}, times)
+    lone = 12346  # not a multiple of the stride (3): only the worst of its block shows it
+    long["feasible"][lone] = 0.0
+    fig = build_figure("power_determinants.png", long)
+    lines = [line for ax in fig.axes for line in ax.get_lines()]
+    assert lines and all(len(line.get_xdata()) <= plots.FIGURE_SAMPLES for line in lines)
+    assert all(len(ax.patches) == 1 for ax in fig.axes)  # the one infeasible sample, shaded
+    (patch,) = fig.axes[0].patches
+    x0, x1 = patch.get_x(), patch.get_x() + patch.get_width()
+    assert x0 <= long["t"][lone] <= x1
+
+
+def test_the_correlation_figure_of_a_long_run_correlates_every_sample(ts3):
+    # the bars are the Spearman coefficients of all samples (scipy's, the oracle), not of
+    # those the other figures draw
+    from scipy.stats import spearmanr
+
+    times = 2 * plots.FIGURE_SAMPLES // N_SAMPLES + 1
+    rng = np.random.default_rng(3)
+    long = _long(ts3, times)
+    long["mpe_isotropy"] = rng.standard_normal(len(long["t"]))
+    long["P_pump"] = long["mpe_isotropy"] + rng.standard_normal(len(long["t"]))
+    fig = build_figure("correlation.png", long, table2=TABLE2)
+    shown = [float(t.get_text()) for t in fig.axes[0].texts if t.get_text() != "n/a"]
+    expected = spearmanr(long["mpe_isotropy"], long["P_pump"]).statistic
+    assert any(abs(v - expected) < 1e-3 for v in shown)  # printed to 3 decimals

@@ -503,7 +503,7 @@ def build_figure(
             f"unknown figure {name!r}{closest(name, FIGURE_NAMES)}; "
             f"choose one of: {', '.join(FIGURE_NAMES)}"
         )
-    return _BUILDERS[name](_Columns(ts), table2)
+    return _BUILDERS[name](_Columns(_shown(ts, name)), table2)
 
 
 def write_figures(
@@ -553,7 +553,7 @@ def write_figures(
             ``executor`` ended abruptly.
     """
     out_dir = make_dir(out_dir)
-    jobs = [(name, ts, table2, out_dir) for name in _BY_COST]
+    jobs = [(name, _shown(ts, name), table2, out_dir) for name in _BY_COST]
     try:
         paths = draw_all(_write_one, jobs, executor, meanwhile)
     except concurrent.futures.BrokenExecutor as exc:  # a worker was killed (e.g. out of memory)
@@ -564,6 +564,30 @@ def write_figures(
         ) from exc
     done = dict(zip(_BY_COST, paths, strict=True))
     return [done[name] for name in FIGURE_NAMES if done[name] is not None]
+
+
+#: The most samples a figure draws (a figure is ~2000 pixels wide): a longer run is drawn at
+#: every k-th sample, its feasibility as the worst of each k samples (an infeasible stretch is
+#: shaded whatever its length); correlation.png correlates every sample.
+FIGURE_SAMPLES = 20_000
+
+#: The columns correlation.png reads (its Spearman coefficients are over every sample).
+_CORRELATION_COLUMNS = ("t", "P_supply", "P_pump")
+
+
+def _shown(ts: Mapping[str, np.ndarray], name: str) -> Mapping[str, np.ndarray]:
+    """The columns figure ``name`` is drawn from (see :data:`FIGURE_SAMPLES`): only those it
+    reads are handed to a figure process, at most FIGURE_SAMPLES samples of a time plot."""
+    if name == "correlation.png":
+        return {k: v for k, v in ts.items() if k in _CORRELATION_COLUMNS or k.startswith("mpe")}
+    n = len(ts["t"]) if "t" in ts else 0
+    if n <= FIGURE_SAMPLES or any(np.shape(col) != (n,) for col in ts.values()):
+        return ts  # short, or malformed: drawn (or refused) as given
+    k = -(-n // FIGURE_SAMPLES)
+    shown = {key: np.asarray(col)[::k] for key, col in ts.items()}
+    if "feasible" in ts:
+        shown["feasible"] = np.minimum.reduceat(np.asarray(ts["feasible"]), np.arange(0, n, k))
+    return shown
 
 
 def _write_one(
