@@ -20,12 +20,14 @@ from dataclasses import dataclass
 
 from hydromanip.errors import ConfigError
 
-#: Peak bytes per path sample and per joint of a run: ~8.3 kB per sample on the 3-joint arm
-#: (peak resident memory of ``run`` at 4000 and 40000 samples: +108 MB in the command's
-#: process and +96 MB in each of the two figure processes for 36000 samples), rounded up.
-RUN_BYTES_PER_SAMPLE_JOINT = 3_000
-#: Seconds per path sample and per joint of a run (~0.1 ms per sample on the 3-joint arm).
-RUN_SECONDS_PER_SAMPLE_JOINT = 4e-5
+#: Peak bytes per path sample and per joint of a run: ~1.6 kB per sample on the 3-joint arm
+#: (peak resident memory of ``run`` 188 MB, 396 MB and 1.83 GB at 4000, 10^5 and 10^6
+#: samples; the figure processes draw at most 20000 samples, so their memory is in
+#: BASE_BYTES), rounded up.
+RUN_BYTES_PER_SAMPLE_JOINT = 700
+#: Seconds per path sample and per joint of a run (~40 us per sample on the 3-joint arm: 39 s
+#: at 10^6 samples), rounded up.
+RUN_SECONDS_PER_SAMPLE_JOINT = 2e-5
 #: Bytes per trail ellipsoid frame of the 3D scene, its page included (~3.8 kB measured for
 #: the scene of 20000 frames, twice that for ellipsoids.html), and seconds (~45 us measured).
 TRAIL_BYTES_PER_FRAME = 8_000
