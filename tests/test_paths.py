@@ -146,6 +146,12 @@ def test_path_through_a_singular_pose_is_an_error(paper_arm):
         ("t,x,y\n0,0.8,0\n1,0.8,0.1\n", "no column z"),
         ("t,x,y,z,w\n0,0.8,0,0,1\n1,0.8,0.1,0,1\n", "unknown column 'w'"),
         ("t,x,y,z\n0,0.8,0,0\n", "a path needs at least 2 waypoints"),
+        ("t,x,y,z,qx,qy,qz\n0,0.8,0,0,0,0,0\n1,0.8,0.1,0,0,0,0\n", "no column qw"),
+        ("t,x,y,z,qx,qy,qz,qw\n0,0.8,0,0,0,0,0,2\n1,0.8,0.1,0,0,0,0,1\n", "norm 2, not 1"),
+        (
+            "t,x,y,z,qx,qy,qz,qw\n0,0.8,0,0,0,0,0,1\n1,0.8,0.1,0,0,0,0,1\n2,0.8,0,0,0,0,1,0\n",
+            "must end in its first orientation",
+        ),
     ],
 )
 def test_bad_waypoint_file_names_the_row_and_column(text, fragment, tmp_path):
@@ -239,25 +245,6 @@ def test_closed_orientation_path_continues_across_the_end():
     before, after = path.orientation([3.0 - 1e-9]), path.orientation([0.0])
     for a, b in zip(before, after, strict=True):
         np.testing.assert_allclose(a, b, atol=1e-7)
-
-
-@pytest.mark.parametrize(
-    ("text", "fragment"),
-    [
-        ("t,x,y,z,qx,qy,qz\n0,0.8,0,0,0,0,0\n1,0.8,0.1,0,0,0,0\n", "no column qw"),
-        ("t,x,y,z,qx,qy,qz,qw\n0,0.8,0,0,0,0,0,2\n1,0.8,0.1,0,0,0,0,1\n", "norm 2, not 1"),
-        (
-            "t,x,y,z,qx,qy,qz,qw\n0,0.8,0,0,0,0,0,1\n1,0.8,0.1,0,0,0,0,1\n2,0.8,0,0,0,0,1,0\n",
-            "must end in its first orientation",
-        ),
-    ],
-)
-def test_bad_orientation_columns_are_one_line_errors(text, fragment, tmp_path):
-    path = tmp_path / "w.csv"
-    path.write_text(text)
-    with pytest.raises(InputError) as exc:
-        read_waypoints(path)
-    assert fragment in str(exc.value) and "\n" not in str(exc.value)
 
 
 def test_orientation_waypoints_need_orientation_rows(paper_arm):
