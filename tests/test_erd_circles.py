@@ -132,3 +132,16 @@ def test_rotary_arm_says_why_its_mpe_is_constant():
     assert "note: every actuator is rotary" in format_summary(summary)
     chamber = analyse_circle(arm, replace(circle, rate=50.0), "chamber", Task())
     assert "mpe_note" not in summarise(chamber, {})  # K_L follows the load: not constant
+
+
+def test_an_arm_whose_joints_cannot_be_locked_is_a_one_line_error(capsys):
+    # anymal_c's URDF has two frames of one name and type, which Pinocchio's model reduction
+    # refuses: the command says so in one error line (exit 2), not with a traceback
+    from hydromanip.cli import main
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        code = main(["run", "--robot", "anymal_c", "--no-viewer", "--quiet", "--out", "unused"])
+    errors = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
+    assert code == 2 and len(errors) == 1  # beside the model's warnings, one error line
+    assert "cannot lock the joints" in errors[0] and errors[0].endswith("(options: --ee)")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hydromanip.errors import ConfigError, FrameNotFoundError, RobotError
+from hydromanip.errors import ConfigError, FrameNotFoundError, RobotError, one_line
 from hydromanip.model.actuators import ActuatorConfig, Circuit, Cylinder, PinPoint, Rotary
 from hydromanip.model.robot import Robot, check_analysable, frame_id
 
@@ -139,7 +139,15 @@ def _lock_off_chain_joints(robot: Robot) -> pin.Model:
         f"joint(s) {names} do not move the end effector {robot.ee_frame!r}: locked at mid-range",
         stacklevel=3,
     )
-    return pin.buildReducedModel(model, locked, q_ref)
+    try:
+        return pin.buildReducedModel(model, locked, q_ref)
+    except ValueError as exc:  # Pinocchio refuses e.g. two frames of one name and type
+        raise RobotError(
+            f"cannot lock the joints {names} off the end effector's chain: {one_line(exc)}; "
+            "choose an end-effector frame whose chain holds every joint, or a robot file "
+            "without them",
+            params=("ee",),
+        ) from exc
 
 
 def build_arm(
