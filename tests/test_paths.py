@@ -4,6 +4,7 @@ sample, a straight line's closed-form inverse kinematics, and their errors."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -264,7 +265,9 @@ def test_a_six_axis_task_follows_the_orientation_waypoints():
 
     from hydromanip.model.actuators import ActuatorConfig
 
-    arm = build_arm(load_robot("ur5"), ActuatorConfig())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the nominal actuators' warning: power is not checked
+        arm = build_arm(load_robot("ur5"), ActuatorConfig())
     q_home = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.3])
     pin.framesForwardKinematics(arm.model, arm.data, q_home)
     pose = arm.data.oMf[arm.robot.ee_id]
