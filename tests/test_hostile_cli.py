@@ -435,6 +435,12 @@ def test_sigterm_at_random_moments_of_a_run_exits_143_and_leaves_nothing(tmp_pat
         if code == 0:  # it finished first: a complete set
             assert (out / "summary.json").is_file()
             continue
+        if code == -signal.SIGTERM:
+            # the signal came while Python started or exited, outside the command (its handler
+            # not yet or no longer installed): killed as by default, which a shell reports as
+            # 143 as well; the results are then absent or complete, and nothing is printed
+            assert stderr == "" and (not out.exists() or (out / "summary.json").is_file())
+            continue
         assert code == 143, (delay, stderr)
         want = "hydromanip: terminated by SIGTERM; earlier results are unchanged\n"
         assert stderr == want, (delay, stderr)
