@@ -4,10 +4,11 @@ The README's library example (the code block under "## The library", read from R
 that the test follows it) runs in a fresh interpreter between two snapshots of what a host
 program could notice: numpy's error handling, buffer size and print options, the disposition
 of every catchable signal, the umask, the environment, the garbage collector, the warning
-filters, the global random state, the working directory, the threads and the child
-processes. Every entry must be equal afterwards. numpy's huge-page advice and glibc's malloc
-thresholds have no public getter, so they cannot be read here; the library does not call
-them (hydromanip/cli/_process.py says what the command line does).
+filters, the global random state, the working directory, the threads, the child processes
+and the resource limits (those the sandboxed xacro child sets for itself: the example expands
+the default arm's xacro). Every entry must be equal afterwards. numpy's huge-page advice and
+glibc's malloc thresholds have no public getter, so they cannot be read here; the library does
+not call them (hydromanip/cli/_process.py says what the command line does).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: Prints the snapshot of the process as JSON (one line), as a host program would see it.
 SNAPSHOT = """
 def snapshot():
-    import gc, hashlib, json, os, signal, sys, threading, warnings
+    import gc, hashlib, json, os, resource, signal, sys, threading, warnings
     import numpy as np
 
     def children():
@@ -65,6 +66,12 @@ def snapshot():
         "python threads": sorted(repr(t) for t in threading.enumerate()),
         "os threads": len(os.listdir("/proc/self/task")),
         "child processes": children(),
+        # what the xacro child sets for itself (hydromanip/model/_xacro_child.py)
+        "resource limits": {
+            name: list(resource.getrlimit(getattr(resource, name)))
+            for name in ("RLIMIT_AS", "RLIMIT_CPU", "RLIMIT_FSIZE", "RLIMIT_NOFILE",
+                         "RLIMIT_NPROC")
+        },
     }
 """
 

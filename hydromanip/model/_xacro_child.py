@@ -20,6 +20,13 @@ Reads ``{"path", "args", "mb", "cpu", "ppid"}`` as JSON on stdin and writes ``{"
    writing, renaming or deleting files, and reading files outside the allowed directories.
 
 The evaluator is the guard; 2 and 5 bound what a mistake in it could do.
+
+Steps 1, 2 and 5 change the process they run in, and only that one: this module is the entry
+point of its own process, started by :func:`hydromanip.model._xacro.expand` as
+``python -c "from hydromanip.model._xacro_child import main; main()"``; importing it changes
+nothing, and nothing in the library calls :func:`main` in its own process
+(tests/test_host_process.py checks the host's signals and resource limits across an
+expansion).
 """
 
 import contextlib
