@@ -362,6 +362,18 @@ def _refused_here(name: str, v: float) -> bool:
     return (math.isfinite(f) and f > high) or (low < 0 and f < low)
 
 
+def add_box_option(p: argparse.ArgumentParser, default: str) -> None:
+    """``--box``: the box of circle centres [m] a search or a study covers (``default`` says
+    which box is taken without it)."""
+    p.add_argument(
+        "--box",
+        nargs=6,
+        type=float,
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+        help=f"centres searched [m]; MIN = MAX holds that axis fixed (default: {default})",
+    )
+
+
 def add_budget_option(p: argparse.ArgumentParser) -> None:
     """--max-memory (run, view, map, optimize)."""
     p.add_argument(

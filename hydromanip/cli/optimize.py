@@ -8,6 +8,7 @@ from pathlib import Path
 
 from hydromanip.cli.common import (
     add_arm_options,
+    add_box_option,
     add_budget_option,
     add_circle_options,
     add_task_options,
@@ -30,13 +31,10 @@ def add_options(p: argparse.ArgumentParser) -> None:
     add_arm_options(p)
     add_circle_options(p, center=False)
     add_task_options(p)
-    p.add_argument(
-        "--box",
-        nargs=6,
-        type=float,
-        metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
-        help="centres searched [m]; MIN = MAX holds that axis fixed (default: the box of "
-        "end-effector positions of sampled configurations whose cylinders fit their strokes)",
+    add_box_option(
+        p,
+        "the box of end-effector positions of sampled configurations whose cylinders fit "
+        "their strokes",
     )
     p.add_argument(
         "--tilt",

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from hydromanip.cli.common import (
     add_arm_options,
+    add_box_option,
     add_circle_options,
     add_task_options,
     load_arm,
@@ -24,13 +25,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
     add_arm_options(p)
     add_circle_options(p, center=False)
     add_task_options(p)
-    p.add_argument(
-        "--box",
-        nargs=6,
-        type=float,
-        metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
-        help="centres sampled [m]; MIN = MAX holds that axis fixed (default: optimize's box)",
-    )
+    add_box_option(p, "optimize's box")
     p.add_argument(
         "--tilt",
         type=float,
