@@ -270,21 +270,15 @@ def command_costs(repeats: int, quick: bool) -> dict:
 
 
 FRESH_SNIPPET = """
-import dataclasses, json, sys, time
-import numpy as np
-from hydromanip.model.actuators import load_actuators
-from hydromanip.model.arm import build_arm
-from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.physics.trajectory import Circle, track
-from hydromanip.studies import pipeline
+import json, sys, time
+sys.path.insert(0, "scripts")
+from bench import DEFAULT_ACTUATORS, Circle, build_arm, load_actuators, load_robot, pipeline
+from bench import track, trajectory_of
 arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
 circle = Circle(laps=1)
 lap = track(arm, circle)
 pipeline.analyse_trajectory(arm, circle, lap)  # imports and first-call costs, small
-n = int(sys.argv[1])
-idx = np.arange(n) % len(lap.t)
-fields = {k: getattr(lap, k)[idx] for k in ("q", "dq", "ddq", "x_ref", "dx_ref")}
-traj = dataclasses.replace(lap, t=np.arange(n) / circle.rate, damped=None, **fields)
+traj = trajectory_of(arm, lap, circle, int(sys.argv[1]))
 t = time.perf_counter(); pipeline.analyse_trajectory(arm, circle, traj)
 print(json.dumps({"seconds": time.perf_counter() - t}))
 """
