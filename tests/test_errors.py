@@ -976,6 +976,36 @@ def test_ctrl_c_while_writing_a_first_run_leaves_nothing(tmp_path, capsys, monke
     assert list(tmp_path.iterdir()) == []
 
 
+def test_ctrl_c_after_the_new_set_is_in_place_says_it_is_complete(previous, capsys, monkeypatch):
+    """An interruption after the commit (the viewer starting) must not claim the old set."""
+    before = snapshot(previous)
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("hydromanip.cli.run.show", interrupted)
+    code, err = cli(capsys, QUICK, previous)
+    assert_failed(code, err, f"run_circle.py: interrupted; the results in {previous}/ are complete",
+                  status=130)  # fmt: skip
+    assert snapshot(previous)["timeseries.csv"] != before["timeseries.csv"]
+
+
+def test_result_stamp_changes_with_a_committed_set_only(tmp_path):
+    out = tmp_path / "out"
+    assert output.result_stamp(out) is None
+    with output.result_set(out) as stage:
+        output.write_json(stage / "x.json", {"a": 1})
+    first = output.result_stamp(out)
+    assert first is not None
+    with pytest.raises(KeyboardInterrupt), output.result_set(out) as stage:
+        output.write_json(stage / "x.json", {"a": 2})
+        raise KeyboardInterrupt  # rolled back: the same set, the same stamp
+    assert output.result_stamp(out) == first
+    with output.result_set(out) as stage:
+        output.write_json(stage / "x.json", {"a": 3})
+    assert output.result_stamp(out) != first
+
+
 def test_urdf_subcommand_output_errors_are_one_line(tmp_path, capsys):
     (tmp_path / "a_file").write_text("x")
     code = main(["urdf", "-o", str(tmp_path / "a_file" / "arm.urdf")])

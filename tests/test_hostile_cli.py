@@ -442,9 +442,12 @@ def test_sigterm_at_random_moments_of_a_run_exits_143_and_leaves_nothing(tmp_pat
             assert stderr == "" and (not out.exists() or (out / "summary.json").is_file())
             continue
         assert code == 143, (delay, stderr)
-        want = "hydromanip: terminated by SIGTERM; earlier results are unchanged\n"
+        if (out / "summary.json").is_file():  # it came after the commit, as the pool ended
+            want = f"hydromanip: terminated by SIGTERM; the results in {out}/ are complete\n"
+        else:
+            want = "hydromanip: terminated by SIGTERM; earlier results are unchanged\n"
+            assert not out.exists()
         assert stderr == want, (delay, stderr)
-        assert not out.exists()
     assert 143 in codes  # at least one signal came while it ran
 
 

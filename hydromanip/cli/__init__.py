@@ -114,7 +114,11 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 def _dispatch(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
     """Run the command of ``argv``: an error is one line naming the options it concerns
     (exit 2), Ctrl-C exit 130, SIGTERM 143 and SIGHUP 129 (handled only while it runs)."""
+    from hydromanip.io.output import result_stamp
+
     args = parser.parse_args(argv)
+    out = getattr(args, "out", None)
+    stamp = result_stamp(out) if out is not None else None
     try:
         with terminating_signals(), warnings.catch_warnings():
             warnings.simplefilter("default")
@@ -128,11 +132,21 @@ def _dispatch(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
         print(f"{parser.prog}: error: {exc}{option_hint(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{parser.prog}: interrupted; earlier results are unchanged", file=sys.stderr)
+        print(f"{parser.prog}: interrupted; {_results(out, stamp)}", file=sys.stderr)
         return 130
     except Terminated as exc:
-        print(f"{parser.prog}: terminated by {exc}; earlier results are unchanged", file=sys.stderr)
+        print(f"{parser.prog}: terminated by {exc}; {_results(out, stamp)}", file=sys.stderr)
         return TERMINATING[exc.signum]
+
+
+def _results(out, stamp: tuple[int, int] | None) -> str:
+    """What an interruption left: the new result set when it was committed before the signal
+    came (the figures were drawn, the viewer was showing them), else the earlier one."""
+    from hydromanip.io.output import result_stamp
+
+    if out is not None and result_stamp(out) != stamp:
+        return f"the results in {out}/ are complete"
+    return "earlier results are unchanged"
 
 
 def main(argv: list[str] | None = None) -> int:

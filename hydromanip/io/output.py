@@ -6,6 +6,8 @@
   (disk full, Ctrl-C, an error) before the last rename, the output directory is exactly as it
   was, and a failure while moving in (Ctrl-C included: it arrives as KeyboardInterrupt) rolls
   back the renames already done.
+- :func:`result_stamp`: tells whether a new set was committed (the CLI's message when a run is
+  interrupted).
 - :func:`check_writable`: an early check that ``--out`` can be written, which creates nothing.
 - :func:`check_target`: only a regular file (or a missing name) is ever replaced: a device, FIFO,
   socket, directory or symbolic link where a result would go is refused before anything is
@@ -342,6 +344,18 @@ def result_set(out: str | os.PathLike) -> Iterator[Path]:
             for directory in missing:  # the parents made for the staging directory only
                 with contextlib.suppress(OSError):
                     directory.rmdir()
+
+
+def result_stamp(out: str | os.PathLike) -> tuple[int, int] | None:
+    """The identity of the result set in ``out``: its manifest's inode and modification time
+    [ns], or None when ``out`` holds none. A committed set always brings a new manifest file and
+    a rolled-back one restores the old file (a second name of it, where the filesystem has hard
+    links), so a changed stamp means a new set is complete."""
+    try:
+        info = os.stat(Path(out) / MANIFEST)
+    except (OSError, ValueError):
+        return None
+    return info.st_ino, info.st_mtime_ns
 
 
 def check_values(columns: dict, summary: object = None, infinite: tuple[str, ...] = ()) -> None:
