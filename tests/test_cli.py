@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -271,6 +272,13 @@ sys.exit(run_circle_main(sys.argv[1:]))
 """
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """In the child before it starts: SIGINT as a terminal's foreground job has it. A suite run
+    in the background (``cmd &``, a CI script) inherits SIGINT ignored, and Python then
+    installs no Ctrl-C handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_while_the_figures_are_drawn_exits_130_and_leaves_no_process(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(
@@ -280,6 +288,7 @@ def test_ctrl_c_while_the_figures_are_drawn_exits_130_and_leaves_no_process(tmp_
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a terminal gives
+        preexec_fn=_sigint_as_in_a_terminal,
     )
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr

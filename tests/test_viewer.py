@@ -819,6 +819,13 @@ def test_view_wait_serves_until_sigterm(run_dir):
         assert s.connect_ex(("127.0.0.1", port)) != 0
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """In the child before it starts: SIGINT as a terminal's foreground job has it. A suite run
+    in the background (``cmd &``, a CI script) inherits SIGINT ignored, and Python then
+    installs no Ctrl-C handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_in_a_terminal_the_server_stays_up_until_ctrl_c(run_dir):
     """On a terminal (a pty here) `view` serves without --wait, and Ctrl-C ends it cleanly."""
     import pty
@@ -831,6 +838,7 @@ def test_in_a_terminal_the_server_stays_up_until_ctrl_c(run_dir):
         stdin=follower,
         stdout=follower,
         stderr=follower,
+        preexec_fn=_sigint_as_in_a_terminal,
     )
     os.close(follower)
     text = b""
