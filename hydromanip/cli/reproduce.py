@@ -41,7 +41,7 @@ def reproduce(args: argparse.Namespace) -> int:
     from hydromanip.studies.reproduce import reproduce as reproduce_claims
 
     check_writable(args.out)
-    result, _ = analyse(args)
+    result, _ = analyse(args)  # (result, config): no summary is written
     table = reproduce_claims(result)
     with result_set(args.out) as stage:
         write_reproduce(table, stage)

@@ -90,14 +90,14 @@ def _stages(args: argparse.Namespace):
 
 
 def analyse(args: argparse.Namespace, bar=None):
-    """The ``run`` analysis of the options: (result, summary); ``bar``: a progress bar of
-    :func:`_stages` (or None)."""
+    """The ``run`` analysis of the options: (result, config), the result and the run's
+    configuration as its summary records it (:func:`hydromanip.studies.summary.summarise`
+    makes the summary of the two); ``bar``: a progress bar of :func:`_stages` (or None)."""
     _start(bar, "robot")
     arm, config = load_arm(args)
     from hydromanip.physics.trajectory import Task
     from hydromanip.studies.checks import check_result
     from hydromanip.studies.pipeline import analyse_circle
-    from hydromanip.studies.summary import summarise
 
     task = Task(args.task_axes, args.length_scale)
     own = path_from_args(args, arm)
@@ -118,7 +118,7 @@ def analyse(args: argparse.Namespace, bar=None):
     result = analyse_circle(arm, circle, args.power_pressure, task, _tracked(bar))
     check_result(result, strict=args.strict)
     placed = placement.as_dict() if placement else None
-    return result, summarise(result, run_config(args, arm, config, task, circle, placement=placed))
+    return result, run_config(args, arm, config, task, circle, placement=placed)
 
 
 def _tracked(bar):
@@ -140,12 +140,11 @@ def _write(bar, line: str) -> None:
 
 
 def _analyse_own(args, arm, config, task, own, bar=None):
-    """(result, summary) of a waypoint path or a joint log (README "Your own paths and logs")."""
+    """(result, config) of a waypoint path or a joint log (README "Your own paths and logs")."""
     from hydromanip.physics.joint_motion import JointLog
     from hydromanip.studies.budget import run_budget
     from hydromanip.studies.checks import check_result
     from hydromanip.studies.pipeline import analyse_circle, analyse_joint_log
-    from hydromanip.studies.summary import summarise
 
     if isinstance(own, JointLog):  # resampled at --rate if given, else as logged
         rate = log_rate(args)
@@ -162,7 +161,7 @@ def _analyse_own(args, arm, config, task, own, bar=None):
         result = analyse_circle(arm, own, args.power_pressure, task, _tracked(bar))
         source = {"path": own.source, "closed": own.periodic, "rate_Hz": own.rate}
     check_result(result, strict=args.strict)
-    return result, summarise(result, run_config(args, arm, config, task, **source))
+    return result, run_config(args, arm, config, task, **source)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -173,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
     from hydromanip.cli._process import figure_pool
     from hydromanip.io.output import check_values, check_writable, result_set, write_json
     from hydromanip.io.timeseries import timeseries_name, write_timeseries
-    from hydromanip.studies.summary import format_summary
+    from hydromanip.studies.summary import format_summary, summarise
     from hydromanip.viz import plots
 
     check_viewer_options(args)
@@ -182,7 +181,8 @@ def run(args: argparse.Namespace) -> int:
     bar = StagedBar(_stages(args), "run", enabled=not args.quiet, delay=BAR_DELAY_S)
     # Started before the analysis: matplotlib loads in the figure processes meanwhile.
     with bar, figure_pool() as pool:
-        result, summary = analyse(args, bar)
+        result, config = analyse(args, bar)
+        summary = summarise(result, config)
         bar.start("files and figures")
         columns, table2 = result.columns(), summary["analysis"]["table2"]
         check_values(columns, summary, INFINITE_COLUMNS)  # before the commit, as the text is

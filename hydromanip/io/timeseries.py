@@ -4,9 +4,10 @@ Two formats, both exact (every float read back is the float written):
 
 - ``csv`` (``timeseries.csv``): a header row of the column names, then the values, each the
   shortest decimal that reads back as the same float (as Python's ``repr``; ``inf``, ``-inf``
-  and ``nan`` as those words). With pyarrow installed the whole table is formatted in compiled
-  code, about 10-20 us per row of ~75 columns; without it ``numpy.savetxt`` writes 17
-  significant digits, row by row (~50 us per row).
+  and ``nan`` as those words). With pyarrow installed the table is formatted in compiled
+  code, in blocks of rows on one thread per core (about 11-14 us per row of ~85 columns on one
+  core); without it ``numpy.savetxt`` writes 17 significant digits, row by row (~50 us per
+  row).
 - ``parquet`` (``timeseries.parquet``, needs pyarrow: ``pip install "hydromanip[parquet]"``):
   columnar and compressed, for pandas (``pandas.read_parquet``) or polars.
 
@@ -17,7 +18,9 @@ from __future__ import annotations
 
 import importlib.util
 import os
+from collections import deque
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +32,8 @@ __all__ = ["FORMATS", "read_timeseries", "timeseries_name", "write_timeseries"]
 
 #: The formats of :func:`write_timeseries`.
 FORMATS = ("csv", "parquet")
+#: Rows per block of the CSV formatted at once (~15 MB of text at ~85 columns).
+CSV_BLOCK_ROWS = 1 << 13
 
 
 def timeseries_name(fmt: str = "csv") -> str:
@@ -44,6 +49,39 @@ def _table(names: list[str], columns: Mapping[str, object]):
     import pyarrow as pa
 
     return pa.table({k: np.asarray(columns[k], dtype=float) for k in names})
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def _write_csv_rows(fh, table) -> None:
+    """The rows of ``table`` as CSV into ``fh``, formatted by pyarrow in blocks of
+    :data:`CSV_BLOCK_ROWS` rows on one thread per core (pyarrow formats without the GIL) and
+    written in order; at most two blocks per thread are held at once."""
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    options = pcsv.WriteOptions(include_header=False, quoting_style="none")
+
+    def block(start: int):
+        sink = pa.BufferOutputStream()
+        pcsv.write_csv(table.slice(start, CSV_BLOCK_ROWS), sink, options)
+        return sink.getvalue()
+
+    starts = range(0, table.num_rows, CSV_BLOCK_ROWS)
+    threads = max(1, min(_cores(), len(starts)))
+    with ThreadPoolExecutor(threads) as pool:
+        pending: deque = deque()
+        for start in starts:
+            pending.append(pool.submit(block, start))
+            if len(pending) >= 2 * threads:
+                fh.write(pending.popleft().result())
+        while pending:
+            fh.write(pending.popleft().result())
 
 
 def write_timeseries(path: str | os.PathLike, columns: Mapping, fmt: str = "csv") -> Path:
@@ -72,12 +110,9 @@ def write_timeseries(path: str | os.PathLike, columns: Mapping, fmt: str = "csv"
 
             pq.write_table(_table(names, columns), tmp)
         elif _has_pyarrow():
-            import pyarrow.csv as pcsv
-
             with open(tmp, "wb") as fh:
                 fh.write((",".join(names) + "\n").encode())
-                options = pcsv.WriteOptions(include_header=False, quoting_style="none")
-                pcsv.write_csv(_table(names, columns), fh, options)
+                _write_csv_rows(fh, _table(names, columns))
         else:
             data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
             np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")

@@ -109,7 +109,10 @@ def _flat_parts(x: np.ndarray, m: int, first: bool) -> np.ndarray:
 
 def _cross(u: np.ndarray, v: np.ndarray, m: int) -> np.ndarray:
     """sum_i u[r, i] v[i + tau] over the overlap, per row r of ``u`` (R, w), tau = -m..m: each
-    row's direct correlation with ``v`` zero-padded by m on both sides."""
+    row's direct correlation with ``v`` zero-padded by m on both sides.
+
+    Not one matrix product with the Hankel matrix of ``v``: that is 2x faster alone, but
+    BLAS's threads slow it 10x while the figure processes draw (docs/performance.md)."""
     vp = np.pad(v, m)
     return np.array([np.correlate(vp, row, "valid") for row in u]).reshape(len(u), 2 * m + 1)
 
@@ -301,6 +304,11 @@ class CorrelationRow:
         return {f.name: getattr(self, f.name) for f in fields(self)}  # as asdict(), faster
 
 
+def _sign(rho: float | None) -> int:
+    """The sign of a correlation coefficient: 0 for None or within rounding (1e-12) of 0."""
+    return 0 if rho is None or abs(rho) < 1e-12 else int(np.sign(rho))
+
+
 def _paper_sign(name: str) -> int | None:
     prefix = next((p for p in ("mpe_nl_", "mpe_") if name.startswith(p)), None)
     return None if prefix is None else PAPER_TABLE2.get(name[len(prefix) :])
@@ -351,8 +359,18 @@ def spearman(x: object, y: object) -> float | None:
     Computed with numpy rather than ``scipy.stats.spearmanr`` (the tests' oracle): importing
     scipy.stats costs ~0.7 s, a quarter of a default run, for two one-line statistics.
     """
+    return _rank_correlation(x, y)
+
+
+def _rank_correlation(x: object, y: object, y_ranks: np.ndarray | None = None) -> float | None:
+    """:func:`spearman` of x and y; ``y_ranks``, the ranks of all of y, serve where every pair
+    is finite (a table ranks its power signal once)."""
     pairs = _finite_pairs(x, y)
-    return None if pairs is None else _pearson(*map(_mean_ranks, pairs))
+    if pairs is None:
+        return None
+    xs, ys = pairs
+    whole = y_ranks is not None and ys.size == y_ranks.size
+    return _pearson(_mean_ranks(xs), y_ranks if whole else _mean_ranks(ys))
 
 
 def correlation_table(
@@ -388,17 +406,17 @@ def correlation_table(
             sums[1, cols] += cc
     n_kept = keep.sum(axis=1)
     order = np.argsort(np.abs(lags), kind="stable")  # ties go to the lag nearest 0
+    p_ranks = _mean_ranks(p)
     rows = []
     for (name, x), n_win, (abs_sum, cc_sum) in zip(
         xs.items(), n_kept, sums.transpose(1, 0, 2), strict=True
     ):
-        r, rho = pearson(x, p), spearman(x, p)
+        r, rho = pearson(x, p), _rank_correlation(x, p, p_ranks)
         cc_mean = lag = None
         if n_win:  # as _summarise: the lag of the largest mean |cc|, and the mean cc there
             k = int(order[np.argmax(abs_sum[order] / n_win)])
             cc_mean, lag = float(cc_sum[k] / n_win), int(lags[k])
-        sign = 0 if rho is None or abs(rho) < 1e-12 else int(np.sign(rho))
-        paper = _paper_sign(name)
+        sign, paper = _sign(rho), _paper_sign(name)
         agrees = None if paper is None or rho is None else sign == paper
         lag_s = None if lag is None else lag / rate
         n_bad = int(x.size - np.count_nonzero(np.isfinite(x)))

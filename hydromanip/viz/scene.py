@@ -572,8 +572,10 @@ def _track(name: str, jstype: str, times: np.ndarray, values: np.ndarray) -> dic
         "name": "." + name,
         "type": jstype,
         "keys": [
-            {"time": float(t), "value": [float(v) for v in row]}
-            for t, row in zip(times, values, strict=True)
+            {"time": t, "value": row}
+            for t, row in zip(
+                np.asarray(times, float).tolist(), np.asarray(values, float).tolist(), strict=True
+            )
         ],
     }
 
@@ -600,9 +602,9 @@ def quaternions(R: np.ndarray) -> np.ndarray:
     for k, Rk in enumerate(R):
         quat[k] = Quaternion(Rk).coeffs()  # x, y, z, w
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)  # unit, also for R rounded off SO(3)
-    for k in range(1, len(quat)):
-        if quat[k] @ quat[k - 1] < 0:
-            quat[k] = -quat[k]
+    # q_k keeps its sign where it points along q_{k-1} as given; each flip carries on
+    turn = np.einsum("ij,ij->i", quat[1:], quat[:-1]) < 0
+    quat[1:] *= np.cumprod(np.where(turn, -1.0, 1.0))[:, None]
     return quat
 
 
@@ -635,15 +637,17 @@ def _homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 def _align_columns(U: np.ndarray) -> np.ndarray:
     """Flip pairs of axis signs frame by frame so that each U stays close to the previous one
     (an ellipsoid does not change when two of its axes flip; smooth interpolation does)."""
-    U = U.copy()
-    for k in range(1, len(U)):
-        d = np.einsum("ij,ij->j", U[k], U[k - 1])
-        flip = d < 0
-        if flip.sum() % 2:  # keep det +1: also flip (or unflip) the least aligned axis
-            j = int(np.argmin(np.abs(d)))
-            flip[j] = not flip[j]
-        U[k][:, flip] *= -1
-    return U
+    U = np.asarray(U, float)
+    # Axis j of U_k against axis j of U_{k-1} as given: flip it where they point apart; where
+    # that flips an odd number, flip the least aligned axis as well (keeps det +1). The flips
+    # of U_{k-1} carry on into U_k, so the signs are the running product.
+    d = np.einsum("kij,kij->kj", U[1:], U[:-1])
+    sign = np.where(d < 0, -1.0, 1.0)
+    odd = np.prod(sign, axis=1) < 0
+    least = np.argmin(np.abs(d), axis=1)
+    sign[odd, least[odd]] *= -1.0
+    flips = np.vstack([np.ones((1, U.shape[2])), np.cumprod(sign, axis=0)])
+    return U * flips[:, None, :]
 
 
 def principal_axes(thickness: float = 0.05) -> dict:
