@@ -26,6 +26,7 @@ _SOURCES = {
     "HydromanipError": "errors",
     "InputError": "errors",
     "OutputError": "errors",
+    "WriteStoppedError": "errors",
     "RobotError": "errors",
     "TrajectoryError": "errors",
     "ViewerError": "errors",

@@ -181,6 +181,11 @@ class OutputError(HydromanipError):
         super().__init__(one_line(message))
 
 
+class WriteStoppedError(OutputError):
+    """A write was ended early on request (its ``stop`` event set, e.g. by a command that is
+    being interrupted): no file was replaced."""
+
+
 class ViewerError(HydromanipError):
     """The Meshcat viewer could not be started or reached."""
 

@@ -355,7 +355,12 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, help="write the results to this JSON file")
     p.add_argument("--loop-max", type=float, default=2e4, help="samples of baseline (a)")
     p.add_argument("--rtb-max", type=float, default=400, help="samples of baseline (b)")
-    p.add_argument("--track-max", type=float, default=1e4, help="samples of track() timed")
+    p.add_argument(
+        "--track-max",
+        type=float,
+        default=4e3,
+        help="samples of track() timed: whole laps of the default circle at its rate",
+    )
     p.add_argument("--analysis-max", type=float, default=2e5, help="samples of the correlation")
     p.add_argument("--no-map", action="store_true", help="skip hydromanip map timings")
     p.add_argument("--no-cli", action="store_true", help="skip the run_circle.py timing")
@@ -380,14 +385,16 @@ def main(argv=None) -> int:
     arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
     base_circle = Circle()
 
-    # trajectory generation: track() of one lap at the rate giving track-max samples
-    n_track = int(args.track_max)
-    circle_t = Circle(laps=1, rate=n_track / base_circle.period)
+    # trajectory generation: track() of the default circle at its own rate, over the whole
+    # laps nearest track-max samples (4000: the default run itself)
+    laps = max(1, round(args.track_max / base_circle.samples_per_lap))
+    circle_t = Circle(laps=laps)
     t_track, lap = timed(lambda: track(arm, circle_t), args.repeats)
+    n_track = len(lap.t)
     track_rate = n_track / t_track
     print(
-        f"trajectory (track, RK4 IK): {n_track} samples in {t_track:.3f} s, "
-        f"{1e6 * t_track / n_track:.2f} us/sample"
+        f"trajectory (track, exact IK): {n_track} samples ({laps} laps at {circle_t.rate:g} Hz) "
+        f"in {t_track:.3f} s, {1e6 * t_track / n_track:.2f} us/sample"
     )
 
     reference = dataclasses.replace(arm, backend="pinocchio")
@@ -433,7 +440,7 @@ def main(argv=None) -> int:
     lines = [head, "-" * len(head)]
     labels = {
         "whole": "whole analysis (fast)",
-        "trajectory": f"trajectory (track, {n_track} samples)",
+        "trajectory": f"trajectory (track, {n_track} at {circle_t.rate:g} Hz)",
         "analysis": "analysis (correlation)",
     }
     for stage in (*STAGES, "whole"):

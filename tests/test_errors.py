@@ -976,6 +976,25 @@ def test_ctrl_c_while_writing_a_first_run_leaves_nothing(tmp_path, capsys, monke
     assert list(tmp_path.iterdir()) == []
 
 
+def test_ctrl_c_while_the_summary_is_made_stops_the_timeseries_thread(previous, capsys,
+                                                                      monkeypatch):  # fmt: skip
+    """The timeseries is written in a thread while the summary is made: Ctrl-C then stops it
+    before its next block, and the previous set stays whole."""
+    import threading
+
+    before, threads = snapshot(previous), threading.active_count()
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("hydromanip.studies.summary.summarise", interrupted)
+    code, err = cli(capsys, ["--laps", "20", "--rate", "50"], previous)
+    assert_failed(code, err, "run_circle.py: interrupted; earlier results are unchanged",
+                  status=130)  # fmt: skip
+    assert_untouched(previous, before)
+    assert threading.active_count() == threads  # no thread left behind
+
+
 def test_ctrl_c_after_the_new_set_is_in_place_says_it_is_complete(previous, capsys, monkeypatch):
     """An interruption after the commit (the viewer starting) must not claim the old set."""
     before = snapshot(previous)

@@ -11,8 +11,13 @@ import textwrap
 import numpy as np
 import pytest
 
-from hydromanip.errors import OutputError
-from hydromanip.io.timeseries import read_timeseries, timeseries_name, write_timeseries
+from hydromanip.errors import OutputError, WriteStoppedError
+from hydromanip.io.timeseries import (
+    CSV_BLOCK_ROWS,
+    read_timeseries,
+    timeseries_name,
+    write_timeseries,
+)
 
 SPECIAL = [
     0.0,
@@ -113,3 +118,30 @@ def test_unknown_format_is_refused(tmp_path):
     with pytest.raises(OutputError, match="unknown timeseries format 'xlsx'"):
         write_timeseries(tmp_path / "t.xlsx", {"t": np.zeros(2)}, "xlsx")
     assert not list(tmp_path.iterdir())
+
+
+def test_csv_of_several_blocks_keeps_every_row_in_order(tmp_path):
+    """The blocks are formatted on several threads and must come out in order, none twice."""
+    pytest.importorskip("pyarrow")
+    n = 5 * CSV_BLOCK_ROWS // 2  # two whole blocks and a half one
+    cols = _columns(n, seed=2)
+    path = write_timeseries(tmp_path / "timeseries.csv", cols)
+    back = read_timeseries(path)
+    np.testing.assert_array_equal(back["t"], cols["t"])  # every row, in order
+    for name, values in cols.items():
+        assert all(map(_same, back[name].tolist(), values.tolist())), name
+
+
+def test_a_set_stop_event_ends_the_write_and_leaves_the_file_as_it_was(tmp_path):
+    pytest.importorskip("pyarrow")
+    import threading
+
+    path = tmp_path / "timeseries.csv"
+    path.write_text("earlier\n")
+    stop = threading.Event()
+    stop.set()
+    with pytest.raises(WriteStoppedError, match="was stopped before its end") as info:
+        write_timeseries(path, _columns(3 * CSV_BLOCK_ROWS, seed=3), stop=stop)
+    assert info.value.path == str(path)
+    assert path.read_text() == "earlier\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["timeseries.csv"]  # no temporary left

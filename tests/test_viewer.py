@@ -558,9 +558,11 @@ def test_standalone_page_embeds_scene_and_animation(tmp_path, scene):
     assert not re.search(r"<script[^>]+src=|<link[^>]+href=|<iframe", html)  # nothing to fetch
     cmds = embedded_commands(html)
     assert len(cmds) == len(scene.commands)
-    # The very same commands, in the very bytes Meshcat's own packer writes
-    assert embedded_bytes(html) == [umsgpack.packb(c, ext_handlers=AS_UMSGPACK) for c in cmds]
-    assert umsgpack.packb(cmds) == umsgpack.packb(scene.commands, ext_handlers=AS_UMSGPACK)
+    # The very same commands, in the very bytes Meshcat's own packer writes with its floats at
+    # single precision (as pack() writes them)
+    single = {"ext_handlers": AS_UMSGPACK, "force_float_precision": "single"}
+    assert embedded_bytes(html) == [umsgpack.packb(c, **single) for c in cmds]
+    assert umsgpack.packb(cmds, **single) == umsgpack.packb(scene.commands, **single)
     anim = animation_of(cmds)
     for name in ELLIPSOID_NAMES:
         assert {".position", ".quaternion", ".scale"} <= set(

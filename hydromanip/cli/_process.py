@@ -14,8 +14,9 @@ import contextlib
 import multiprocessing
 import os
 import signal
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 
 #: Most processes drawing figures: two take the run's seven figures in ~0.9 s; more cores
 #: would gain little (the slowest figure alone takes ~0.4 s).
@@ -112,3 +113,20 @@ def figure_pool(workers: int | None = None) -> Iterator[ProcessPoolExecutor | No
         yield pool
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def in_background(work: Callable[[threading.Event], object]) -> Iterator[Future]:
+    """``work(stop)`` in a thread while the block runs (e.g. the timeseries formatted on the
+    core the summary leaves free). If the block raises, Ctrl-C included, ``stop`` is set and the
+    thread waited for (``work`` checks it often and then ends); else the block's end waits for
+    the work and raises its error. Yields its future."""
+    stop = threading.Event()
+    with ThreadPoolExecutor(1) as thread:
+        future = thread.submit(work, stop)
+        try:
+            yield future
+        except BaseException:
+            stop.set()
+            raise
+        future.result()

@@ -169,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
     ellipsoids.html); see README.md."""
     from hydromanip._progress import StagedBar
-    from hydromanip.cli._process import figure_pool
+    from hydromanip.cli._process import figure_pool, in_background
     from hydromanip.io.output import check_values, check_writable, result_set, write_json
     from hydromanip.io.timeseries import timeseries_name, write_timeseries
     from hydromanip.studies.summary import format_summary, summarise
@@ -182,18 +182,21 @@ def run(args: argparse.Namespace) -> int:
     # Started before the analysis: matplotlib loads in the figure processes meanwhile.
     with bar, figure_pool() as pool:
         result, config = analyse(args, bar)
-        summary = summarise(result, config)
         bar.start("files and figures")
-        columns, table2 = result.columns(), summary["analysis"]["table2"]
-        check_values(columns, summary, INFINITE_COLUMNS)  # before the commit, as the text is
-        text = format_summary(summary)
-        with result_set(out) as stage:  # all files or none: earlier results survive any failure
+        columns = result.columns()
+        path = timeseries_name(args.format)
+        with (
+            result_set(out) as stage,  # all files or none: earlier results survive any failure
+            in_background(
+                lambda stop: write_timeseries(stage / path, columns, args.format, stop)
+            ) as timeseries,  # formatted on the core the summary leaves free
+        ):
+            summary = summarise(result, config)
+            check_values(columns, summary, INFINITE_COLUMNS)  # before the commit, as the text is
+            text = format_summary(summary)
             built = []
 
             def write_the_rest() -> None:  # while the figure processes draw
-                name = timeseries_name(args.format)
-                write_timeseries(stage / name, columns, args.format)
-                bar.update(1)
                 write_json(stage / "summary.json", summary)
                 bar.update(1)
                 if result.measured:
@@ -203,12 +206,14 @@ def run(args: argparse.Namespace) -> int:
                     write_measured_pressures(stage / "figures", columns, result.measured, joints)
                 built.append(scene(args, stage, result))
                 bar.update(1)
+                timeseries.result()
+                bar.update(1)
 
             try:
                 plots.write_figures(
                     columns,
                     stage / "figures",
-                    table2=table2,
+                    table2=summary["analysis"]["table2"],
                     executor=pool,
                     meanwhile=write_the_rest,
                 )

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydromanip.errors import OutputError
+from hydromanip.errors import OutputError, WriteStoppedError
 from hydromanip.io.output import atomic_path
 
 __all__ = ["FORMATS", "read_timeseries", "timeseries_name", "write_timeseries"]
@@ -58,10 +58,11 @@ def _cores() -> int:
     return os.cpu_count() or 1
 
 
-def _write_csv_rows(fh, table) -> None:
+def _write_csv_rows(fh, table, stop, name: str) -> None:
     """The rows of ``table`` as CSV into ``fh``, formatted by pyarrow in blocks of
     :data:`CSV_BLOCK_ROWS` rows on one thread per core (pyarrow formats without the GIL) and
-    written in order; at most two blocks per thread are held at once."""
+    written in order; at most two blocks per thread are held at once. Raises WriteStoppedError
+    before a block once ``stop`` (a :class:`threading.Event`, or None) is set."""
     import pyarrow as pa
     import pyarrow.csv as pcsv
 
@@ -77,6 +78,8 @@ def _write_csv_rows(fh, table) -> None:
     with ThreadPoolExecutor(threads) as pool:
         pending: deque = deque()
         for start in starts:
+            if stop is not None and stop.is_set():
+                raise WriteStoppedError(f"writing {name} was stopped before its end", path=name)
             pending.append(pool.submit(block, start))
             if len(pending) >= 2 * threads:
                 fh.write(pending.popleft().result())
@@ -84,17 +87,22 @@ def _write_csv_rows(fh, table) -> None:
             fh.write(pending.popleft().result())
 
 
-def write_timeseries(path: str | os.PathLike, columns: Mapping, fmt: str = "csv") -> Path:
+def write_timeseries(
+    path: str | os.PathLike, columns: Mapping, fmt: str = "csv", stop=None
+) -> Path:
     """Write columns (name -> (N,) array of numbers) to ``path`` in format ``fmt``.
 
     Args:
         path: The file to write (replaced atomically).
         columns: Column name -> values, one per sample; written as float64.
         fmt: ``"csv"`` (a header row, then shortest round-trip decimals) or ``"parquet"``.
+        stop: A :class:`threading.Event` another thread may set to end a long CSV write early
+            (checked before each block of :data:`CSV_BLOCK_ROWS` rows), or None.
 
     Raises:
         OutputError: ``fmt`` is unknown, or is ``"parquet"`` without pyarrow installed, or the
             file cannot be written.
+        WriteStoppedError: ``stop`` was set; ``path`` is left as it was.
     """
     if fmt not in FORMATS:
         raise OutputError(f"unknown timeseries format {fmt!r}; choose one of: csv, parquet")
@@ -112,7 +120,7 @@ def write_timeseries(path: str | os.PathLike, columns: Mapping, fmt: str = "csv"
         elif _has_pyarrow():
             with open(tmp, "wb") as fh:
                 fh.write((",".join(names) + "\n").encode())
-                _write_csv_rows(fh, _table(names, columns))
+                _write_csv_rows(fh, _table(names, columns), stop, str(path))
         else:
             data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
             np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
