@@ -45,10 +45,13 @@ def _has_pyarrow() -> bool:
     return importlib.util.find_spec("pyarrow") is not None
 
 
-def _table(names: list[str], columns: Mapping[str, object]):
+def _table(names: list[str], columns: Mapping[str, object], rows: slice = slice(None)):
+    """The ``rows`` of ``columns`` (float64 arrays) as a pyarrow table (contiguous columns are
+    shared, not copied; a column that is a strided view is copied, so a block at a time stays
+    small)."""
     import pyarrow as pa
 
-    return pa.table({k: np.asarray(columns[k], dtype=float) for k in names})
+    return pa.table({k: columns[k][rows] for k in names})
 
 
 def _cores() -> int:
@@ -58,11 +61,12 @@ def _cores() -> int:
     return os.cpu_count() or 1
 
 
-def _write_csv_rows(fh, table, stop, name: str) -> None:
-    """The rows of ``table`` as CSV into ``fh``, formatted by pyarrow in blocks of
+def _write_csv_rows(fh, names: list[str], columns: Mapping, stop, name: str) -> None:
+    """The rows of ``columns`` as CSV into ``fh``, formatted by pyarrow in blocks of
     :data:`CSV_BLOCK_ROWS` rows on one thread per core (pyarrow formats without the GIL) and
     written in order; at most two blocks per thread are held at once. Raises WriteStoppedError
-    before a block once ``stop`` (a :class:`threading.Event`, or None) is set."""
+    (naming ``name``) before a block once ``stop`` (a :class:`threading.Event`, or None) is
+    set."""
     import pyarrow as pa
     import pyarrow.csv as pcsv
 
@@ -70,10 +74,12 @@ def _write_csv_rows(fh, table, stop, name: str) -> None:
 
     def block(start: int):
         sink = pa.BufferOutputStream()
-        pcsv.write_csv(table.slice(start, CSV_BLOCK_ROWS), sink, options)
+        rows = slice(start, start + CSV_BLOCK_ROWS)
+        pcsv.write_csv(_table(names, columns, rows), sink, options)
         return sink.getvalue()
 
-    starts = range(0, table.num_rows, CSV_BLOCK_ROWS)
+    n = len(columns[names[0]]) if names else 0
+    starts = range(0, n, CSV_BLOCK_ROWS)
     threads = max(1, min(_cores(), len(starts)))
     with ThreadPoolExecutor(threads) as pool:
         pending: deque = deque()
@@ -112,6 +118,7 @@ def write_timeseries(
             'pip install "hydromanip[parquet]" or write the CSV'
         )
     names = [str(k) for k in columns]
+    columns = {str(k): np.asarray(v, dtype=float) for k, v in columns.items()}  # views stay views
     with atomic_path(path) as tmp:
         if fmt == "parquet":
             import pyarrow.parquet as pq
@@ -120,7 +127,7 @@ def write_timeseries(
         elif _has_pyarrow():
             with open(tmp, "wb") as fh:
                 fh.write((",".join(names) + "\n").encode())
-                _write_csv_rows(fh, _table(names, columns), stop, str(path))
+                _write_csv_rows(fh, names, columns, stop, str(path))
         else:
             data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
             np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
