@@ -7,6 +7,7 @@ import base64
 import json
 import re
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,7 +88,6 @@ def test_the_page_of_an_example_robot_data_arm_fits_its_budget(ur5_page):
 def test_the_page_of_an_example_robot_data_arm_renders_in_time(ur5_page):
     import importlib.util
     import time
-    from pathlib import Path
 
     spec = importlib.util.spec_from_file_location(
         "make_screenshot", Path(__file__).resolve().parents[1] / "scripts" / "make_screenshot.py"
@@ -103,3 +103,69 @@ def test_the_page_of_an_example_robot_data_arm_renders_in_time(ur5_page):
         picture = browser.screenshot()
     assert elapsed <= FIRST_FRAME_BUDGET
     assert len(picture) > 10_000  # a PNG of a drawn scene, not an empty one
+
+
+@pytest.fixture(scope="module")
+def z1_page(tmp_path_factory):
+    """The page of ``hydromanip run --robot z1`` at the frame cap (15 laps of 4 s: 60 s at 30
+    frames a second): its meshes are 21 MB of COLLADA, the heaviest of example-robot-data's
+    arms, so they are reduced."""
+    from hydromanip.cli import main
+
+    out = tmp_path_factory.mktemp("z1")
+    argv = ["run", "--robot", "z1", "--laps", "15", "--rate", "50", "--no-viewer", "--quiet"]
+    assert main([*argv, "--out", str(out)]) == 0
+    return out / "ellipsoids.html"
+
+
+def test_the_page_of_an_arm_with_heavy_meshes_fits_its_budget_at_the_frame_cap(z1_page):
+    assert z1_page.stat().st_size <= PAGE_BUDGET
+    payload = re.search(r'var payload = "([A-Za-z0-9+/=]*)";', z1_page.read_text()).group(1)
+    data = zlib.decompress(base64.b64decode(payload))
+    assert b"_meshfile_geometry" not in data and b"BufferGeometry" in data  # reduced meshes
+
+
+def test_a_reduced_mesh_keeps_its_shape_within_its_budget():
+    """A finely tessellated sphere (81920 triangles) reduced to 2000: the closed form is the
+    oracle. Quadric decimation keeps every vertex near the surface it removes triangles from;
+    each merged vertex goes where the planes of its triangles meet, off the sphere by a few
+    sagittas of its edges (~0.12 R long at 2000 triangles: ~0.2 % of R each), so within 2 % of
+    R. Its normals (area-weighted over the uneven triangles left) point outwards everywhere,
+    radially on average: inward ones would draw the mesh dark."""
+    trimesh = pytest.importorskip("trimesh")
+    from hydromanip.viz.meshes import reduced
+
+    sphere = trimesh.creation.icosphere(subdivisions=6, radius=0.2)
+    v, f, n = reduced(np.asarray(sphere.vertices), np.asarray(sphere.faces), 2000)
+    assert len(f) <= 2000 and len(f) >= 1500
+    r = np.linalg.norm(v, axis=1)
+    np.testing.assert_allclose(r, 0.2, rtol=0.02)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, rtol=1e-6)
+    radial = np.einsum("ij,ij->i", n, v / r[:, None])
+    assert radial.min() > np.cos(np.radians(40)) and radial.mean() > 0.99
+    same = reduced(np.asarray(sphere.vertices), np.asarray(sphere.faces), 10**6)
+    assert len(same[1]) == len(sphere.faces)  # within its budget: as it is
+
+
+def test_a_mesh_is_reduced_in_place():
+    """The reduced geometry of a real arm's mesh (z1's first link, as Pinocchio loaded it)
+    spans the same box: decimation moves the outline by a fraction of a triangle's size."""
+    import warnings
+
+    import pinocchio as pin
+
+    from hydromanip.model.robot import load_robot
+    from hydromanip.viz.meshes import reduced, triangles
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        robot = load_robot("z1")
+    model = pin.buildModelFromXML(robot.urdf)
+    dirs = [str(d) for p in robot.package_dirs for d in (Path(p), Path(p).parent)]  # package://
+    geom = pin.buildGeomFromUrdfString(model, robot.urdf, pin.GeometryType.VISUAL, None, dirs)
+    mesh = max((g for g in geom.geometryObjects if g.meshPath), key=lambda g: g.geometry.num_tris)
+    v0, f0 = triangles(mesh.geometry)
+    v, _, _ = reduced(v0, f0, len(f0) // 10)
+    extent = np.ptp(v0, axis=0)
+    np.testing.assert_allclose(v.min(axis=0), v0.min(axis=0), atol=0.02 * extent.max())
+    np.testing.assert_allclose(v.max(axis=0), v0.max(axis=0), atol=0.02 * extent.max())

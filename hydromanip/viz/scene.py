@@ -511,9 +511,14 @@ def mesh_file(path: str | Path) -> dict:
     return {"type": "_meshfile_geometry", "format": fmt, "data": data}
 
 
-def buffer_geometry(positions: np.ndarray, faces: np.ndarray | None = None) -> dict:
-    """A BufferGeometry of (P, 3) vertex positions and optional (F, 3) triangle indices."""
+def buffer_geometry(
+    positions: np.ndarray, faces: np.ndarray | None = None, normals: np.ndarray | None = None
+) -> dict:
+    """A BufferGeometry of (P, 3) vertex positions and optional (F, 3) triangle indices and
+    (P, 3) vertex normals (the shading of a mesh; without them three.js lights it flat)."""
     data = {"attributes": {"position": _typed(positions, np.float32)}}
+    if normals is not None:
+        data["attributes"]["normal"] = _typed(normals, np.float32)
     if faces is not None:
         data["index"] = _typed(np.asarray(faces).ravel(), np.uint32)
     return {"type": "BufferGeometry", "data": data}
@@ -759,6 +764,7 @@ def arm_visuals(data: SceneData, index: np.ndarray, ids: _Ids) -> list[Visual]:
     mdata = model.createData()
     visuals = []
     objs = []
+    reduced = _reduced_meshes(geom.geometryObjects)
     for g in geom.geometryObjects:
         kind = type(g.geometry).__name__
         color, alpha = _color(g.meshColor)
@@ -773,6 +779,8 @@ def arm_visuals(data: SceneData, index: np.ndarray, ids: _Ids) -> list[Visual]:
                 extra = 2 * g.geometry.radius if kind == "Capsule" else 0.0
                 geo = cylinder(2 * g.geometry.halfLength + extra, g.geometry.radius)
                 shape = _RX90
+            elif g.meshPath in reduced:  # its triangles as loaded: scaled already
+                geo = reduced[g.meshPath]
             elif g.meshPath and Path(g.meshPath).is_file():
                 geo = mesh_file(g.meshPath)
                 shape = np.diag([*np.asarray(g.meshScale, float), 1.0])
@@ -795,6 +803,30 @@ def arm_visuals(data: SceneData, index: np.ndarray, ids: _Ids) -> list[Visual]:
     if not visuals:
         return _joint_spheres(data, index, ids)
     return visuals
+
+
+def _reduced_meshes(objects) -> dict[str, dict]:
+    """meshPath -> BufferGeometry of each mesh reduced to its share of the page's triangles
+    (:mod:`hydromanip.viz.meshes`), when the arm's mesh files are too heavy for the page as
+    they are; else {} (the files are embedded). One geometry per file and scale: a file drawn
+    at two scales is embedded from its files."""
+    from hydromanip.viz import meshes
+
+    drawn = {}
+    for g in objects:
+        if g.meshPath and Path(g.meshPath).is_file() and hasattr(g.geometry, "num_tris"):
+            drawn.setdefault(g.meshPath, []).append(g)
+    scales = {p: {tuple(np.asarray(g.meshScale, float)) for g in gs} for p, gs in drawn.items()}
+    single = {p: gs[0].geometry for p, gs in drawn.items() if len(scales[p]) == 1}
+    if not single or not meshes.too_heavy(list(drawn)):
+        return {}
+    counts = {p: int(geometry.num_tris) for p, geometry in single.items()}
+    budget = meshes.face_budgets(counts)
+    out = {}
+    for path, geometry in single.items():
+        v, f, n = meshes.reduced(*meshes.triangles(geometry), budget[path])
+        out[path] = buffer_geometry(v, f, n)
+    return out
 
 
 def _joint_spheres(data: SceneData, index: np.ndarray, ids: _Ids) -> list[Visual]:
