@@ -995,6 +995,22 @@ def test_ctrl_c_while_the_summary_is_made_stops_the_timeseries_thread(previous, 
     assert threading.active_count() == threads  # no thread left behind
 
 
+def test_disk_full_while_the_timeseries_is_written_in_its_thread_leaves_previous_results(
+    previous, capsys, monkeypatch
+):
+    """The timeseries is written in a thread beside the summary: its error ends the run as
+    any other write error, once, and the previous set stays whole."""
+    before = snapshot(previous)
+
+    def full(path, *args, **kwargs):
+        raise OutputError(f"cannot write {path}: No space left on device", path=str(path))
+
+    monkeypatch.setattr("hydromanip.io.timeseries.write_timeseries", full)
+    code, err = cli(capsys, QUICK, previous)
+    assert_failed(code, err, PROG, "No space left on device", "unchanged")
+    assert_untouched(previous, before)
+
+
 def test_ctrl_c_after_the_new_set_is_in_place_says_it_is_complete(previous, capsys, monkeypatch):
     """An interruption after the commit (the viewer starting) must not claim the old set."""
     before = snapshot(previous)

@@ -32,8 +32,16 @@ def _compressed_size(path: str) -> int:
 
 def too_heavy(paths: list[str]) -> bool:
     """Whether the distinct mesh files ``paths`` would take more than PAGE_MESH_BYTES of the
-    page as they are."""
-    return sum(_compressed_size(p) for p in set(paths)) > PAGE_MESH_BYTES
+    page as they are (files that are smaller than that together are not compressed to tell)."""
+    files = sorted(set(paths))
+    if sum(Path(p).stat().st_size for p in files) <= PAGE_MESH_BYTES:
+        return False
+    total = 0
+    for path in files:
+        total += _compressed_size(path)
+        if total > PAGE_MESH_BYTES:
+            return True
+    return False
 
 
 def triangles(geometry) -> tuple[np.ndarray, np.ndarray]:

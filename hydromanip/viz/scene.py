@@ -824,7 +824,11 @@ def _reduced_meshes(objects) -> dict[str, dict]:
     budget = meshes.face_budgets(counts)
     out = {}
     for path, geometry in single.items():
-        v, f, n = meshes.reduced(*meshes.triangles(geometry), budget[path])
+        try:
+            v, f, n = meshes.reduced(*meshes.triangles(geometry), budget[path])
+        except (ValueError, RuntimeError) as exc:  # a degenerate mesh: embedded as it is
+            warnings.warn(f"mesh {path} is embedded unreduced: {exc}", stacklevel=3)
+            continue
         out[path] = buffer_geometry(v, f, n)
     return out
 
