@@ -132,7 +132,8 @@ def test_a_reduced_mesh_keeps_its_shape_within_its_budget():
     sagittas of its edges (~0.12 R long at 2000 triangles: ~0.2 % of R each), so within 2 % of
     R. Its normals (area-weighted over the uneven triangles left) point outwards everywhere,
     radially on average: inward ones would draw the mesh dark."""
-    trimesh = pytest.importorskip("trimesh")
+    import trimesh
+
     from hydromanip.viz.meshes import reduced
 
     sphere = trimesh.creation.icosphere(subdivisions=6, radius=0.2)

@@ -78,7 +78,7 @@ def test_csv_fields_read_back_as_the_very_floats_written(tmp_path):
 
 
 def test_without_pyarrow_the_csv_is_exact_too(tmp_path):
-    """numpy's 17 significant digits: another writer, the same floats."""
+    """numpy's 17 significant digits, block by block: another writer, the same floats."""
     script = textwrap.dedent(
         f"""
         import sys
@@ -94,17 +94,17 @@ def test_without_pyarrow_the_csv_is_exact_too(tmp_path):
             print(type(exc).__name__, exc)
         """
     )
-    cols = _columns(300, seed=1)
+    cols = _columns(2 * CSV_BLOCK_ROWS + 300, seed=1)  # three blocks, in order
     np.savez(tmp_path / "cols.npz", **cols)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     assert out.stdout.startswith("OutputError writing the timeseries as parquet needs pyarrow")
     back = read_timeseries(tmp_path / "plain.csv")
+    np.testing.assert_array_equal(back["t"], cols["t"])
     for name, values in cols.items():
         assert all(map(_same, back[name].tolist(), values.tolist())), name
 
 
 def test_parquet_reads_back_the_same_columns(tmp_path):
-    pytest.importorskip("pyarrow")
     cols = _columns()
     path = write_timeseries(tmp_path / timeseries_name("parquet"), cols, "parquet")
     assert path.name == "timeseries.parquet"
@@ -122,7 +122,6 @@ def test_unknown_format_is_refused(tmp_path):
 
 def test_csv_of_several_blocks_keeps_every_row_in_order(tmp_path):
     """The blocks are formatted on several threads and must come out in order, none twice."""
-    pytest.importorskip("pyarrow")
     n = 5 * CSV_BLOCK_ROWS // 2  # two whole blocks and a half one
     cols = _columns(n, seed=2)
     path = write_timeseries(tmp_path / "timeseries.csv", cols)
@@ -133,7 +132,6 @@ def test_csv_of_several_blocks_keeps_every_row_in_order(tmp_path):
 
 
 def test_a_set_stop_event_ends_the_write_and_leaves_the_file_as_it_was(tmp_path):
-    pytest.importorskip("pyarrow")
     import threading
 
     path = tmp_path / "timeseries.csv"

@@ -51,7 +51,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
         choices=("csv", "parquet"),
         default="csv",
         help="file format of the timeseries: timeseries.csv (default) or timeseries.parquet "
-        '(columnar, for pandas or polars; needs pyarrow: pip install "hydromanip[parquet]")',
+        "(columnar, for pandas or polars)",
     )
     p.add_argument(
         "--strict",

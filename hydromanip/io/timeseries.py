@@ -4,19 +4,21 @@ Two formats, both exact (every float read back is the float written):
 
 - ``csv`` (``timeseries.csv``): a header row of the column names, then the values, each the
   shortest decimal that reads back as the same float (as Python's ``repr``; ``inf``, ``-inf``
-  and ``nan`` as those words). With pyarrow installed the table is formatted in compiled
-  code, in blocks of rows on one thread per core (about 11-14 us per row of ~85 columns on one
-  core); without it ``numpy.savetxt`` writes 17 significant digits, row by row (~50 us per
-  row).
-- ``parquet`` (``timeseries.parquet``, needs pyarrow: ``pip install "hydromanip[parquet]"``):
-  columnar and compressed, for pandas (``pandas.read_parquet``) or polars.
+  and ``nan`` as those words), formatted by pyarrow (a dependency) in compiled code, in
+  blocks of rows on one thread per core (about 11-14 us per row of ~85 columns on one core).
+  Where pyarrow cannot be installed ``numpy.savetxt`` writes 17 significant digits instead,
+  block by block (~50 us per row).
+- ``parquet`` (``timeseries.parquet``, by pyarrow): columnar and compressed, for pandas
+  (``pandas.read_parquet``) or polars.
 
 Both are written atomically (:func:`hydromanip.io.output.atomic_path`).
 """
 
 from __future__ import annotations
 
+import functools
 import importlib.util
+import io
 import os
 from collections import deque
 from collections.abc import Mapping
@@ -61,32 +63,41 @@ def _cores() -> int:
     return os.cpu_count() or 1
 
 
-def _write_csv_rows(fh, names: list[str], columns: Mapping, stop, name: str) -> None:
-    """The rows of ``columns`` as CSV into ``fh``, formatted by pyarrow in blocks of
-    :data:`CSV_BLOCK_ROWS` rows on one thread per core (pyarrow formats without the GIL) and
-    written in order; at most two blocks per thread are held at once. Raises WriteStoppedError
-    (naming ``name``) before a block once ``stop`` (a :class:`threading.Event`, or None) is
-    set."""
+def _arrow_block(names: list[str], columns: Mapping, rows: slice) -> bytes:
+    """The ``rows`` as CSV lines by pyarrow (shortest round-trip decimals, without the GIL)."""
     import pyarrow as pa
     import pyarrow.csv as pcsv
 
+    sink = pa.BufferOutputStream()
     options = pcsv.WriteOptions(include_header=False, quoting_style="none")
+    pcsv.write_csv(_table(names, columns, rows), sink, options)
+    return sink.getvalue()
 
-    def block(start: int):
-        sink = pa.BufferOutputStream()
-        rows = slice(start, start + CSV_BLOCK_ROWS)
-        pcsv.write_csv(_table(names, columns, rows), sink, options)
-        return sink.getvalue()
 
+def _numpy_block(names: list[str], columns: Mapping, rows: slice) -> bytes:
+    """The ``rows`` as CSV lines by ``numpy.savetxt`` (17 significant digits)."""
+    text = io.StringIO()
+    np.savetxt(text, np.column_stack([columns[k][rows] for k in names]), "%.17g", ",")
+    return text.getvalue().encode()
+
+
+def _write_csv_rows(fh, names: list[str], columns: Mapping, stop, name: str) -> None:
+    """The rows of ``columns`` (float64 arrays) as CSV into ``fh``, in blocks of
+    :data:`CSV_BLOCK_ROWS` rows written in order: formatted by pyarrow on one thread per core
+    (it formats without the GIL), at most two blocks per thread held at once; without pyarrow
+    by numpy, one block after the other. Raises WriteStoppedError (naming ``name``) before a
+    block once ``stop`` (a :class:`threading.Event`, or None) is set."""
+    arrow = _has_pyarrow()
+    block = functools.partial(_arrow_block if arrow else _numpy_block, names, columns)
     n = len(columns[names[0]]) if names else 0
     starts = range(0, n, CSV_BLOCK_ROWS)
-    threads = max(1, min(_cores(), len(starts)))
+    threads = max(1, min(_cores() if arrow else 1, len(starts)))
     with ThreadPoolExecutor(threads) as pool:
         pending: deque = deque()
         for start in starts:
             if stop is not None and stop.is_set():
                 raise WriteStoppedError(f"writing {name} was stopped before its end", path=name)
-            pending.append(pool.submit(block, start))
+            pending.append(pool.submit(block, slice(start, start + CSV_BLOCK_ROWS)))
             if len(pending) >= 2 * threads:
                 fh.write(pending.popleft().result())
         while pending:
@@ -114,8 +125,8 @@ def write_timeseries(
         raise OutputError(f"unknown timeseries format {fmt!r}; choose one of: csv, parquet")
     if fmt == "parquet" and not _has_pyarrow():
         raise OutputError(
-            "writing the timeseries as parquet needs pyarrow; "
-            'pip install "hydromanip[parquet]" or write the CSV'
+            "writing the timeseries as parquet needs pyarrow, a dependency of hydromanip that "
+            "is not installed here; pip install pyarrow or write the CSV"
         )
     names = [str(k) for k in columns]
     columns = {str(k): np.asarray(v, dtype=float) for k, v in columns.items()}  # views stay views
@@ -124,13 +135,10 @@ def write_timeseries(
             import pyarrow.parquet as pq
 
             pq.write_table(_table(names, columns), tmp)
-        elif _has_pyarrow():
+        else:
             with open(tmp, "wb") as fh:
                 fh.write((",".join(names) + "\n").encode())
                 _write_csv_rows(fh, names, columns, stop, str(path))
-        else:
-            data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
-            np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
     return Path(path)
 
 
