@@ -160,3 +160,23 @@ def test_the_command_lines_figure_processes_end_with_their_block(tmp_path):
     before, after = run_between_snapshots(code, tmp_path)
     assert after["child processes"] == before["child processes"]
     assert after["python threads"] == before["python threads"]
+
+
+def test_the_xacro_sandbox_refuses_to_run_in_the_callers_process():
+    """Its resource limits, audit hook and signal disposition would stay in the caller: run
+    anywhere but its own isolated child, it refuses before it changes anything."""
+    import resource
+    import signal
+
+    import pytest
+
+    from hydromanip.errors import XacroError
+    from hydromanip.model._xacro_child import main
+
+    names = [n for n in dir(resource) if n.startswith("RLIMIT_")]
+    limits = {n: resource.getrlimit(getattr(resource, n)) for n in names}
+    xfsz = signal.getsignal(signal.SIGXFSZ)
+    with pytest.raises(XacroError, match="runs only in its own process"):
+        main()
+    assert {n: resource.getrlimit(getattr(resource, n)) for n in names} == limits
+    assert signal.getsignal(signal.SIGXFSZ) == xfsz

@@ -23,8 +23,9 @@ The evaluator is the guard; 2 and 5 bound what a mistake in it could do.
 
 Steps 1, 2 and 5 change the process they run in, and only that one: this module is the entry
 point of its own process, started by :func:`hydromanip.model._xacro.expand` as
-``python -c "from hydromanip.model._xacro_child import main; main()"``; importing it changes
-nothing, and nothing in the library calls :func:`main` in its own process
+``python -I -c "from hydromanip.model._xacro_child import main; main()"``; importing it
+changes nothing, :func:`main` refuses to run in any other process, and nothing in the library
+calls it in its own process
 (tests/test_host_process.py checks the host's signals and resource limits across an
 expansion).
 """
@@ -88,7 +89,21 @@ def _limit(request: dict) -> None:
 
 
 def main() -> None:
-    """The child's side: read the request on stdin, write a JSON reply on stdout."""
+    """The child's side: read the request on stdin, write a JSON reply on stdout.
+
+    Raises:
+        XacroError: If this is not the isolated ``python -I -c`` process that
+            :func:`hydromanip.model._xacro.expand` starts: the sandbox would change the process
+            it runs in for good, so it refuses before anything else.
+    """
+    if sys.argv != ["-c"] or not sys.flags.isolated:
+        from hydromanip.errors import XacroError
+
+        raise XacroError(
+            "the xacro sandbox runs only in its own process (python -I -c, started by "
+            "hydromanip.model._xacro.expand), never in the caller's; expand the file with "
+            "hydromanip.load_robot"
+        )
     request = json.loads(sys.stdin.read())
     out = sys.stdout
     sys.stdout = sys.stderr  # whatever xacro prints must not corrupt the reply
