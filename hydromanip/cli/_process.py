@@ -18,6 +18,8 @@ import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 
+from hydromanip._cpu import cores
+
 #: Most processes drawing figures: two take the run's seven figures in ~0.9 s; more cores
 #: would gain little (the slowest figure alone takes ~0.4 s).
 FIGURE_WORKERS = 2
@@ -80,13 +82,6 @@ def _figure_worker() -> None:
     import matplotlib.figure  # noqa: F401
 
 
-def _cores() -> int:
-    """The cores this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
-
-
 @contextlib.contextmanager
 def figure_pool(workers: int | None = None) -> Iterator[ProcessPoolExecutor | None]:
     """Processes to draw figures in (``executor=`` of :func:`hydromanip.viz.plots.write_figures`),
@@ -100,7 +95,7 @@ def figure_pool(workers: int | None = None) -> Iterator[ProcessPoolExecutor | No
         The executor, shut down when the block ends (the figures not started are cancelled and
         the processes waited for): none outlives the block.
     """
-    workers = min(FIGURE_WORKERS, _cores()) if workers is None else workers
+    workers = min(FIGURE_WORKERS, cores()) if workers is None else workers
     if workers < 2:
         yield None
         return

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hydromanip._cpu import cores
 from hydromanip.errors import OutputError, WriteStoppedError
 from hydromanip.io.output import atomic_path
 
@@ -54,13 +55,6 @@ def _table(names: list[str], columns: Mapping[str, object], rows: slice = slice(
     import pyarrow as pa
 
     return pa.table({k: columns[k][rows] for k in names})
-
-
-def _cores() -> int:
-    """The cores this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
 
 
 def _arrow_block(names: list[str], columns: Mapping, rows: slice) -> bytes:
@@ -91,7 +85,7 @@ def _write_csv_rows(fh, names: list[str], columns: Mapping, stop, name: str) -> 
     block = functools.partial(_arrow_block if arrow else _numpy_block, names, columns)
     n = len(columns[names[0]]) if names else 0
     starts = range(0, n, CSV_BLOCK_ROWS)
-    threads = max(1, min(_cores() if arrow else 1, len(starts)))
+    threads = max(1, min(cores() if arrow else 1, len(starts)))
     with ThreadPoolExecutor(threads) as pool:
         pending: deque = deque()
         for start in starts:
