@@ -27,6 +27,7 @@ from hydromanip.physics.drives import (
 )
 from hydromanip.physics.trajectory import Circle
 from hydromanip.studies.compare import compare_drives, energy_rows, format_comparison
+from hydromanip.studies.correlation import degenerate_note
 from hydromanip.studies.pipeline import analyse_circle
 from hydromanip.studies.summary import summarise
 
@@ -192,7 +193,42 @@ def test_compare_table_prints_every_energy_and_correlation(comparison):
     for run in comparison.runs:
         for corr in run.summary["analysis"]["correlations"]:
             rho = corr["spearman"]
-            assert ("flat" if rho is None else f"{rho:+.3f}") in text
+            assert corr["degenerate"] or f"{rho:+.3f}" in text
+
+
+def test_compare_names_a_degenerate_measure_with_its_share_of_samples(arm):
+    """Issue 25: a measure at one value at >= 95 % of the samples is "degenerate" with that
+    share, in the words of the run's own table; the share is counted here from the column.
+    On a vertical circle (joint 1 still) the electric drive's MPE measures are degenerate."""
+    vertical = Circle(normal=(0.0, 1.0, 0.0), laps=1, rate=50.0)
+    comparison = compare_drives(arm, vertical, [("electric", None), ("constant_pressure", None)])
+    text = format_comparison(comparison)
+    kinds = [run.kind for run in comparison.runs]
+    seen = 0
+    for run in comparison.runs:
+        cols = run.result.columns()
+        for corr in run.summary["analysis"]["correlations"]:
+            if not corr["degenerate"]:
+                continue
+            x = np.asarray(cols[corr["measure"]], dtype=float)
+            v = corr["degenerate_value"]  # None: NaN or an infinity (JSON holds neither)
+            if v is None:
+                at = max(np.isnan(x).sum(), (x == np.inf).sum(), (x == -np.inf).sum())
+            else:  # round-off about the value counts as the value (1e-13 of the largest)
+                finite = x[np.isfinite(x)]
+                at = np.count_nonzero(np.abs(x - v) <= 1e-13 * np.max(np.abs(finite)))
+            share = at / x.size
+            assert share >= 0.95
+            line = next(ln for ln in text.splitlines() if ln.split()[:1] == [corr["measure"]])
+            cells = [c.strip() for c in line.split("  ") if c.strip()][1:]
+            assert len(cells) == len(kinds), line
+            cell = cells[kinds.index(run.kind)]
+            assert cell == degenerate_note(corr), line
+            assert cell.startswith("degenerate: "), line
+            assert cell.endswith(f" at {100 * share:.1f} % of samples"), line
+            seen += 1
+    assert seen, "no drive of the comparison has a degenerate measure to show"
+    assert "flat" not in text
 
 
 def test_compare_correlations_are_spearman_of_each_measure_with_supply_power(comparison):

@@ -20,6 +20,7 @@ from hydromanip.physics.drives import LOSS_KINDS, with_drive
 from hydromanip.physics.joint_motion import LogTiming
 from hydromanip.physics.paths import Path
 from hydromanip.physics.trajectory import JointTrajectory, Task, track
+from hydromanip.studies.correlation import degenerate_note
 from hydromanip.studies.pipeline import Result, analyse_trajectory
 from hydromanip.studies.summary import summarise
 
@@ -185,19 +186,35 @@ def format_comparison(comparison: Comparison) -> str:
                 "yes" if row["feasible"] else "NO",
             )
         )
-    lines.append("")
-    lines.append("Spearman rho of each measure with the supply power P_supply [-]")
-    kinds = [run.kind for run in comparison.runs]
-    lines.append(f"{'measure':<22}" + "".join(f"{k:>22}" for k in kinds))
-    measures = [row["measure"] for row in comparison.runs[0].summary["analysis"]["correlations"]]
-    for m in measures:
-        cells = []
-        for run in comparison.runs:
-            rho = next(
-                r["spearman"] for r in run.summary["analysis"]["correlations"] if r["measure"] == m
-            )
-            cells.append("flat" if rho is None else f"{rho:+.3f}")
-        lines.append(f"{m:<22}" + "".join(f"{c:>22}" for c in cells))
+    lines += ["", *_correlation_lines(comparison)]
     for run in comparison.runs:
         lines.extend(f"{run.kind}: {line}" for line in run.summary["sized"])
     return "\n".join(lines)
+
+
+def _correlation_lines(comparison: Comparison) -> list[str]:
+    """The table of Spearman's rho of each measure with P_supply, a column per drive: a
+    degenerate measure is named so with its share (:func:`~hydromanip.studies.correlation.
+    degenerate_note`), a measure without a coefficient (too few finite samples) is "-"."""
+    kinds = [run.kind for run in comparison.runs]
+    by_run = [
+        {r["measure"]: r for r in run.summary["analysis"]["correlations"]}
+        for run in comparison.runs
+    ]
+    table = [
+        [m]
+        + [
+            degenerate_note(rows[m]) if rows[m]["degenerate"] else _rho(rows[m]["spearman"])
+            for rows in by_run
+        ]
+        for m in by_run[0]
+    ]
+    width = max([22, *(len(cell) + 2 for row in table for cell in row[1:])])
+    head = f"{'measure':<22}" + "".join(f"{k:>{width}}" for k in kinds)
+    lines = ["Spearman rho of each measure with the supply power P_supply [-]", head]
+    lines += [f"{row[0]:<22}" + "".join(f"{c:>{width}}" for c in row[1:]) for row in table]
+    return lines
+
+
+def _rho(rho: float | None) -> str:
+    return "-" if rho is None else f"{rho:+.3f}"
