@@ -575,9 +575,41 @@ def correlation_table(
     """
     p, rate = _vector(power, "power"), _number("rate", rate)
     _check(p.size, window, step, max_lag)
-    xs = {
-        name: _pair(col, p, f"column {name!r}: ", finite=False)[0] for name, col in columns.items()
-    }
+    p_ranks = _mean_ranks(p)
+    p_lengths = _block_lengths(p, p_ranks)
+    rows = []
+    for group in _groups(list(columns), p.size):
+        xs = {
+            name: _pair(columns[name], p, f"column {name!r}: ", finite=False)[0] for name in group
+        }
+        rows += _rows(xs, p, p_ranks, p_lengths, rate, window, step, max_lag, seed, resamples)
+    return rows
+
+
+#: Bytes of columns taken at once by :func:`correlation_table` and the moments (a long run's
+#: columns are read one group at a time: its memory does not grow with the number of columns).
+GROUP_BYTES = 1 << 26
+
+
+def _groups(names: list[str], n: int) -> list[list[str]]:
+    """``names`` in groups of at most GROUP_BYTES of n-sample columns (at least one each)."""
+    size = max(1, GROUP_BYTES // (8 * max(1, n)))
+    return [names[i : i + size] for i in range(0, len(names), size)]
+
+
+def _rows(
+    xs: dict[str, np.ndarray],
+    p: np.ndarray,
+    p_ranks: np.ndarray,
+    p_lengths: tuple[float, float] | None,
+    rate: float,
+    window: int,
+    step: int,
+    max_lag: int,
+    seed: int,
+    resamples: int,
+) -> list[CorrelationRow]:
+    """The :class:`CorrelationRow` of each column of ``xs`` (see :func:`correlation_table`)."""
     modal = [modal_share(x) for x in xs.values()]
     degenerate = np.array([share >= DEGENERATE_SHARE for share, _ in modal], dtype=bool)
     x_all = np.array(list(xs.values())).reshape(len(xs), p.size)
@@ -585,8 +617,6 @@ def correlation_table(
     sums = _windowed_sums(x_all, p, keep, window, step, max_lag)
     lags = np.arange(-max_lag, max_lag + 1)
     order = np.argsort(np.abs(lags), kind="stable")  # ties go to the lag nearest 0
-    p_ranks = _mean_ranks(p)
-    p_lengths = _block_lengths(p, p_ranks)
     rows = []
     for (name, x), n_win, (abs_sum, cc_sum), (share, value), degen in zip(
         xs.items(), keep.sum(axis=1), sums.transpose(1, 0, 2), modal, degenerate, strict=True
@@ -684,8 +714,10 @@ def analyse(
             entry[f"found_sign_{kind}"] = None if row is None else row.sign
             entry[f"agrees_{kind}"] = None if row is None else row.agrees
         table2.append(entry)
-    signals = {"power": p} | {k: v for k, v in columns.items() if k.startswith("mpe_")}
-    moments = _ranges({name: _vector(v, name, False) for name, v in signals.items()}, window, step)
+    moments: dict[str, dict] = {}
+    for group in _groups(["power", *(k for k in columns if k.startswith("mpe_"))], p.size):
+        got = {n: _vector(p if n == "power" else columns[n], n, False) for n in group}
+        moments |= _ranges(got, window, step)
     info = {"rate": rate, "window_s": window_s, "step_s": step_s, "max_lag_s": max_lag_s}
     info |= {"window": window, "step": step, "max_lag": max_lag, "n_samples": p.size}
     bootstrap = {
