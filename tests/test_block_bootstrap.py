@@ -87,3 +87,47 @@ def test_bad_arguments_are_input_errors(kwargs, match):
     x = np.arange(10.0)
     with pytest.raises(InputError, match=match):
         correlation_intervals(x, x, x, x, **kwargs)
+
+
+def _direct_intervals(x, y, seed, resamples, block):
+    """The oracle of the resampling: each resample's pairs gathered index by index (blocks of
+    ``block`` from starts drawn as ``default_rng(seed).integers(0, n, (resamples, k))``,
+    wrapped around the end, the last block cut), Pearson's r by numpy, and the percentiles."""
+    n = len(x)
+    starts = np.random.default_rng(seed).integers(0, n, size=(resamples, -(-n // block)))
+    idx = ((starts[:, :, None] + np.arange(block)) % n).reshape(resamples, -1)[:, :n]
+    r = [np.corrcoef(x[i], y[i])[0, 1] for i in idx]
+    return tuple(np.quantile(r, [0.025, 0.975]))
+
+
+@pytest.mark.parametrize(("n", "block"), [(500, 7), (1000, 333), (997, 1), (240, 240)])
+def test_each_resample_is_pearsons_r_of_its_gathered_circular_blocks(n, block):
+    x, y = _ar1_pair(np.random.default_rng(n), n, 0.8, 0.4)
+    iv = correlation_intervals(
+        x, y, x, y, seed=np.random.SeedSequence(5), resamples=200, block=block
+    )
+    expected = _direct_intervals(x, y, np.random.SeedSequence(5), 200, block)
+    assert iv.pearson == pytest.approx(expected, abs=1e-12)  # prefix sums: rounding only
+
+
+def test_the_automatic_block_is_the_largest_of_the_three_lengths_when_one_is_at_the_cap():
+    # A long smooth y (a power over many laps) has the largest block length there is,
+    # ceil(min(3 sqrt(n), n / 3)); x and x y have shorter ones.
+    n = 20_000
+    t = np.arange(n) / 500.0
+    y = np.sin(2 * np.pi * t / 4.0) + 0.1 * np.sin(2 * np.pi * t / 1.3)
+    x = _ar1_pair(np.random.default_rng(9), n, 0.5, 0.0)[0] + 0.2 * y
+    rx, ry = rankdata(x), rankdata(y)
+    cap = np.ceil(min(3 * np.sqrt(n), n / 3))
+
+    def z(v):
+        return (v - v.mean()) / v.std()
+
+    lengths = {}
+    for kind, (a, b) in {"values": (x, y), "ranks": (rx, ry)}.items():
+        each = [optimal_block_length(v) for v in (z(a), z(b), z(a) * z(b))]
+        assert each[1] == cap and max(each[0], each[2]) < cap, each
+        lengths[kind] = round(max(each))
+    iv = correlation_intervals(x, y, rx, ry, seed=2, resamples=300)
+    assert iv.block == max(lengths.values())
+    assert iv == correlation_intervals(x, y, rx, ry, seed=2, resamples=300, block=iv.block)

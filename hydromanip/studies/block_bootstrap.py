@@ -53,6 +53,11 @@ def _autocovariances(e: np.ndarray, m: int) -> np.ndarray:
     return np.fft.irfft(f * np.conj(f), size)[: m + 1] / n
 
 
+def _block_cap(n: int) -> int:
+    """The largest block length :func:`optimal_block_length` gives a series of ``n`` samples."""
+    return math.ceil(min(3 * math.sqrt(n), n / 3))
+
+
 def optimal_block_length(x: object) -> float:
     """Politis & White's (2004) block length for the circular block bootstrap of the mean of
     ``x``, with Patton, Politis & White's (2009) correction [samples] (docs/physics.md §11.1).
@@ -74,7 +79,7 @@ def optimal_block_length(x: object) -> float:
     m_max = int(np.ceil(np.sqrt(n))) + kn
     m_max = min(m_max, n - 2)
     acv = _autocovariances(e, m_max)
-    b_max = math.ceil(min(3 * math.sqrt(n), n / 3))
+    b_max = _block_cap(n)
     if acv[0] <= 0:
         return 1.0
     # |autocorrelation| of lag k as arch computes it: the cross product over the overlap
@@ -108,20 +113,30 @@ def _standardised(x: np.ndarray) -> np.ndarray | None:
 def _block_of(zx: np.ndarray, zy: np.ndarray, y_length: float | None) -> int:
     """The block length of a correlation: the largest of :func:`optimal_block_length` of x, y
     (``y_length`` if known) and x y (standardised; the product is the series whose mean the
-    correlation is)."""
-    y = optimal_block_length(zy) if y_length is None else y_length
-    return max(1, round(max(optimal_block_length(zx), y, optimal_block_length(zx * zy))))
+    correlation is). Each is at most :func:`_block_cap`, so once one reaches it the rest are
+    not computed (a long smooth run: the power's own length is the cap)."""
+    cap = _block_cap(zx.size)
+    length = optimal_block_length(zy) if y_length is None else y_length
+    for series in (lambda: zx, lambda: zx * zy):
+        if length >= cap:
+            break
+        length = max(length, optimal_block_length(series()))
+    return max(1, round(length))
 
 
 def _resampled_r(zx: np.ndarray, zy: np.ndarray, starts: np.ndarray, block: int) -> np.ndarray:
     """Pearson's r of each circular block resample (rows of ``starts``) of standardised pairs.
 
     Blocks of ``block`` samples, the last one cut to make n; each block's sums are
-    differences of prefix sums of the series repeated twice (the wrap-around)."""
+    differences of prefix sums of the series followed by its first ``block`` samples again
+    (the wrap-around; no block reaches further)."""
     n = zx.size
-    series = np.stack([zx, zy, zx * zx, zy * zy, zx * zy])
-    prefix = np.zeros((5, 2 * n + 1))
-    np.cumsum(np.concatenate([series, series], axis=1), axis=1, out=prefix[:, 1:])
+    series = np.empty((5, n + block))
+    for row, values in zip(series, (zx, zy, zx * zx, zy * zy, zx * zy), strict=True):
+        row[:n] = values
+    series[:, n:] = series[:, :block]
+    prefix = np.zeros((5, n + block + 1))
+    np.cumsum(series, axis=1, out=prefix[:, 1:])
     whole = prefix[:, block : block + n] - prefix[:, :n]  # the sums of a full block by start
     last = n - block * (starts.shape[1] - 1)
     s = whole.take(starts[:, :-1], axis=1).sum(axis=-1)
