@@ -955,8 +955,29 @@ def test_output_directory_without_permission_exits_2(previous, capsys, monkeypat
     before = snapshot(previous)
     monkeypatch.setattr(output.os, "access", lambda path, mode: False)
     code, err = cli(capsys, QUICK, previous)
-    assert_failed(code, err, PROG, "permission denied", "choose a writable --out")
+    assert_failed(
+        code, err, PROG, "permission denied", "choose a writable output directory (options: --out)"
+    )
     assert_untouched(previous, before)
+
+
+def test_output_messages_name_the_path_and_the_command_line_adds_out(tmp_path, capsys):
+    """The library speaks of the output directory by its path and names its parameter
+    (``params``); the command line turns that into its option, --out."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    for call, fragment in (
+        (lambda: output.check_writable(a_file), "is a file, not a directory"),
+        (lambda: output.check_writable(a_file / "sub"), "cannot create the output directory"),
+        (lambda: output.make_dir(a_file / "sub"), "choose a writable output directory"),
+    ):
+        with pytest.raises(OutputError) as info:
+            call()
+        assert fragment in str(info.value) and str(a_file) in str(info.value)
+        assert "--" not in str(info.value) and info.value.params == ("out",)
+    code, err = cli(capsys, QUICK, a_file)
+    line = assert_failed(code, err, PROG, f"the output directory {a_file} is a file")
+    assert line.endswith("choose a directory for the results (options: --out)")
 
 
 def test_read_only_parent_stages_inside_the_output_directory(previous, capsys, monkeypatch):

@@ -8,7 +8,8 @@
   back the renames already done.
 - :func:`result_stamp`: tells whether a new set was committed (the CLI's message when a run is
   interrupted).
-- :func:`check_writable`: an early check that ``--out`` can be written, which creates nothing,
+- :func:`check_writable`: an early check that the output directory can be written, which
+  creates nothing,
   and that it holds nothing a new set would delete unasked (:func:`check_owner`).
 - :func:`check_owner`: a command replaces only its own earlier set. A directory holding the
   set of another command, or files but no set, is refused unless ``replace`` is given; so is a
@@ -124,7 +125,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         os.close(os.open(tmp_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     except OSError as exc:
         raise OutputError(
-            f"cannot write to {path.parent}: {_reason(exc)}; choose a writable --out directory",
+            f"cannot write to {path.parent}: {_reason(exc)}; choose a writable directory",
             path=str(path.parent),
             errno=exc.errno,
         ) from exc
@@ -138,7 +139,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     except OSError as exc:
         tmp_path.unlink(missing_ok=True)
         raise OutputError(
-            f"cannot write {path}: {_reason(exc)}; free space or choose another --out directory",
+            f"cannot write {path}: {_reason(exc)}; free space or choose another path",
             path=str(path),
             errno=exc.errno,
         ) from exc
@@ -163,9 +164,11 @@ def check_writable(
         mode = os.lstat(out).st_mode
         what = "a file" if stat.S_ISREG(mode) else _kind(out, mode)
         raise OutputError(
-            f"--out {out} is {what}, not a directory; choose a directory for the results",
+            f"the output directory {out} is {what}, not a directory; choose a directory for "
+            "the results",
             path=str(out),
             errno=errno_codes.ENOTDIR,
+            params=("out",),
         )
     probe = out
     while not probe.exists():
@@ -176,16 +179,18 @@ def check_writable(
     if probe.exists() and not probe.is_dir():
         raise OutputError(
             f"cannot create the output directory {out}: {probe} is a file, not a directory; "
-            "choose a writable --out directory",
+            "choose a writable output directory",
             path=str(out),
             errno=errno_codes.ENOTDIR,
+            params=("out",),
         )
     if not os.access(probe, os.W_OK | os.X_OK):
         raise OutputError(
-            f"cannot write to {out}: permission denied on {probe}; choose a writable --out "
+            f"cannot write to {out}: permission denied on {probe}; choose a writable output "
             "directory",
             path=str(out),
             errno=errno_codes.EACCES,
+            params=("out",),
         )
 
 
@@ -305,10 +310,11 @@ def _check_targets(out: Path, names: list[str]) -> None:
         if folder is not None:
             raise OutputError(
                 f"{folder} is {_kind(folder, os.lstat(folder).st_mode)}, not a directory; "
-                "hydromanip writes only into directories: remove it or choose another --out "
+                "hydromanip writes only into directories: remove it or choose another output "
                 "directory",
                 path=str(folder),
                 errno=errno_codes.ENOTDIR,
+                params=("out",),
             )
         check_target(out / name)
 
@@ -419,9 +425,10 @@ def result_set(out: str | os.PathLike, command: str, replace: bool = False) -> I
             stage = Path(tempfile.mkdtemp(prefix=".staging.", suffix=".partial", dir=out))
     except OSError as exc:
         raise OutputError(
-            f"cannot write to {out}: {_reason(exc)}; choose a writable --out directory",
+            f"cannot write to {out}: {_reason(exc)}; choose a writable output directory",
             path=str(out),
             errno=exc.errno,
+            params=("out",),
         ) from exc
     ok = False
     try:
@@ -435,15 +442,17 @@ def result_set(out: str | os.PathLike, command: str, replace: bool = False) -> I
                 "unchanged",
                 path=exc.path.replace(str(stage), str(out)),
                 errno=exc.errno,
-                params=exc.params,
+                params=exc.params if "out" in exc.params else ("out", *exc.params),
             ) from exc
         except OSError as exc:
             name = exc.filename if isinstance(exc.filename, str) else str(out)
             raise OutputError(
                 f"cannot write {name.replace(str(stage), str(out))}: {_reason(exc)}; free space "
-                f"or choose another --out directory; the previous results in {out} are unchanged",
+                "or choose another output directory; the previous results in "
+                f"{out} are unchanged",
                 path=str(out),
                 errno=exc.errno,
+                params=("out",),
             ) from exc
     finally:
         shutil.rmtree(stage, ignore_errors=True)
@@ -530,6 +539,9 @@ def make_dir(path: str | os.PathLike) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(
-            f"cannot create {path}: {exc.strerror}; choose a writable --out directory"
+            f"cannot create {path}: {exc.strerror}; choose a writable output directory",
+            path=str(path),
+            errno=exc.errno,
+            params=("out",),
         ) from exc
     return path
