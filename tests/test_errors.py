@@ -1204,19 +1204,13 @@ def test_docs_list_every_message():
     )
 
 
-#: Modules whose messages still name the --out option (the output layer's own change).
-_OPTION_NAMES_PENDING = {"output.py", "plots.py"}
-
-
 def test_library_messages_name_no_command_line_option():
     """Library messages speak of values and parameters; the command line adds its options
     (from ``HydromanipError.params``), so no message outside hydromanip/cli names one."""
     named = {
         fragment: where
         for fragment, where in _message_fragments(full=True).items()
-        if re.search(r"--[a-z]", fragment)
-        and "/cli/" not in where
-        and where.split("/")[-1].split(":")[0] not in _OPTION_NAMES_PENDING
+        if re.search(r"--[a-z]", fragment) and "/cli/" not in where
     }
     assert not named, named
 
