@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+import os
 import struct
+import threading
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ import pytest
 from hydromanip.errors import OutputError, WriteStoppedError
 from hydromanip.io.timeseries import (
     CSV_BLOCK_ROWS,
+    TimeseriesWriter,
     read_timeseries,
     timeseries_name,
     write_timeseries,
@@ -148,3 +152,204 @@ def test_a_set_stop_event_ends_the_write_and_leaves_the_file_as_it_was(tmp_path)
     assert info.value.path == str(path)
     assert path.read_text() == "earlier\n"
     assert [p.name for p in tmp_path.iterdir()] == ["timeseries.csv"]  # no temporary left
+
+
+def _at_once_csv(cols: dict[str, np.ndarray]) -> bytes:
+    """The oracle of a CSV written at once: polars' own CSV of the whole frame."""
+    import io
+
+    import polars as pl
+
+    sink = io.BytesIO()
+    pl.DataFrame(cols).write_csv(sink, quote_style="never")
+    return sink.getvalue()
+
+
+def _bits(values: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=np.float64).view(np.uint64)
+
+
+def _write_chunks(path, cols: dict[str, np.ndarray], cuts, fmt: str = "csv", stop=None):
+    """Write ``cols`` through a TimeseriesWriter in the chunks between the row indices ``cuts``."""
+    n = len(next(iter(cols.values())))
+    edges = [0, *cuts, n]
+    with TimeseriesWriter(path, fmt, stop) as writer:
+        for a, b in itertools.pairwise(edges):
+            writer.write({k: v[a:b] for k, v in cols.items()})
+    return path
+
+
+def test_a_run_written_in_uneven_chunks_is_the_csv_written_at_once(tmp_path):
+    n = 2 * CSV_BLOCK_ROWS + 123
+    cols = _columns(n, seed=4)
+    cuts = [1, 1, 8, CSV_BLOCK_ROWS + 5, CSV_BLOCK_ROWS + 6, n - 3]  # an empty chunk too
+    chunked = _write_chunks(tmp_path / "chunked.csv", cols, cuts).read_bytes()
+    once = write_timeseries(tmp_path / "once.csv", cols).read_bytes()
+    assert chunked == once == _at_once_csv(cols)
+
+
+def test_a_run_written_in_uneven_chunks_reads_back_from_parquet_bit_for_bit(tmp_path):
+    import pyarrow.parquet as pq
+
+    n = 3000
+    cols = _columns(n, seed=5)  # inf, -inf, NaN, -0.0 and subnormals among them
+    cuts = [0, 7, 1000, 2999]
+    path = _write_chunks(tmp_path / "timeseries.parquet", cols, cuts, "parquet")
+    back = read_timeseries(path)
+    assert list(back) == list(cols)
+    for name, values in cols.items():
+        assert np.array_equal(_bits(back[name]), _bits(values)), name
+    assert pq.ParquetFile(path).metadata.num_row_groups == len(cuts) + 1  # one per chunk
+
+
+def test_any_chunk_boundaries_give_the_file_written_at_once(tmp_path_factory):
+    """Property (hypothesis): wherever the chunks are cut (empty chunks, chunks across block
+    boundaries), the CSV is the at-once CSV byte for byte, and the parquet file reads back
+    bit for bit."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    n = 2 * CSV_BLOCK_ROWS + 17
+    full = _columns(n, seed=6)
+    cols = {k: full[k] for k in ("t", "bits", "special")}
+    once = _at_once_csv(cols)
+
+    @settings(max_examples=25, deadline=None)
+    @given(
+        cuts=st.lists(st.integers(0, n), max_size=6).map(sorted),
+        fmt=st.sampled_from(["csv", "parquet"]),
+    )
+    def check(cuts, fmt):
+        path = _write_chunks(
+            tmp_path_factory.mktemp("cuts") / timeseries_name(fmt), cols, cuts, fmt
+        )
+        if fmt == "csv":
+            assert path.read_bytes() == once
+        else:
+            back = read_timeseries(path)
+            assert list(back) == list(cols)
+            assert all(np.array_equal(_bits(back[k]), _bits(v)) for k, v in cols.items())
+
+    check()
+
+
+@pytest.mark.parametrize(
+    ("chunk", "message"),
+    [
+        ({"t": np.zeros(3)}, r"other columns than the first chunk \(missing 'x'\)"),
+        ({"t": np.zeros(3), "x": np.zeros(3), "y": np.zeros(3)}, r"\(extra 'y'\)"),
+        ({"t": np.zeros(3), "x": np.zeros(2)}, r"unequal lengths in one chunk \('t' 3, 'x' 2"),
+        ({"t": np.zeros(3), "x": np.zeros((3, 1))}, r"'x' has shape \(3, 1\); give 1-D arrays"),
+    ],
+)
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_a_chunk_unlike_the_first_is_refused_and_nothing_is_written(tmp_path, chunk, message, fmt):
+    path = tmp_path / timeseries_name(fmt)
+    with pytest.raises(OutputError, match=message), TimeseriesWriter(path, fmt) as writer:
+        writer.write({"t": np.arange(4.0), "x": np.ones(4)})
+        writer.write(chunk)
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_chunk_in_another_column_order_is_written_in_the_first_order(tmp_path):
+    cols = {"t": np.arange(5.0), "x": -np.arange(5.0)}
+    with TimeseriesWriter(tmp_path / "timeseries.csv") as writer:
+        writer.write({k: v[:2] for k, v in cols.items()})
+        writer.write({"x": cols["x"][2:], "t": cols["t"][2:]})
+    assert (tmp_path / "timeseries.csv").read_bytes() == _at_once_csv(cols)
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_a_writer_given_no_chunk_refuses_and_leaves_nothing(tmp_path, fmt):
+    with pytest.raises(OutputError, match="no samples"), TimeseriesWriter(tmp_path / "t", fmt):
+        pass
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_chunk_of_zero_rows_gives_the_header(tmp_path):
+    with TimeseriesWriter(tmp_path / "timeseries.csv") as writer:
+        writer.write({"t": np.zeros(0), "x": np.zeros(0)})
+    assert (tmp_path / "timeseries.csv").read_text() == "t,x\n"
+
+
+class _StopAfter(threading.Event):
+    """A stop event that reads as set from its ``checks + 1``-th check on."""
+
+    def __init__(self, checks: int):
+        super().__init__()
+        self.left = checks
+
+    def is_set(self) -> bool:
+        self.left -= 1
+        return self.left < 0
+
+
+# chunks of 1, 2 and 1 blocks, checked at each chunk and block: the 3rd check is at the 2nd
+# chunk, the 5th at its 2nd block (its 1st being formatted), the 6th at the 3rd chunk
+@pytest.mark.parametrize("checks", [2, 4, 5])
+def test_stop_set_midway_leaves_the_earlier_file_and_no_thread(tmp_path, checks):
+    """Stopped between chunks or between the blocks of a chunk, while earlier blocks are still
+    being formatted: the earlier file stays, no temporary file or thread is left."""
+    path = tmp_path / "timeseries.csv"
+    path.write_text("earlier\n")
+    cols = _columns(4 * CSV_BLOCK_ROWS, seed=7)
+    threads = threading.active_count()
+    with pytest.raises(WriteStoppedError, match="was stopped before its end") as info:
+        _write_chunks(path, cols, [CSV_BLOCK_ROWS, 3 * CSV_BLOCK_ROWS], stop=_StopAfter(checks))
+    assert info.value.path == str(path)
+    assert path.read_text() == "earlier\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["timeseries.csv"]
+    assert threading.active_count() == threads
+
+
+@pytest.mark.parametrize("error", [ValueError, KeyboardInterrupt])
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_an_error_inside_the_with_block_leaves_nothing_and_no_thread(tmp_path, error, fmt):
+    cols = _columns(3 * CSV_BLOCK_ROWS, seed=8)
+    threads = threading.active_count()
+    with pytest.raises(error), TimeseriesWriter(tmp_path / timeseries_name(fmt), fmt) as writer:
+        writer.write(cols)  # several blocks, some still being formatted
+        raise error("the caller's")
+    assert not list(tmp_path.iterdir())
+    assert threading.active_count() == threads
+
+
+def test_a_writer_used_outside_its_with_block_refuses(tmp_path):
+    writer = TimeseriesWriter(tmp_path / "timeseries.csv")
+    with pytest.raises(OutputError, match="not open; write inside its with block"):
+        writer.write({"t": np.zeros(1)})
+
+
+def _peak_bytes(work) -> int:
+    """The peak of the Python and numpy memory ``work()`` allocates [bytes] (tracemalloc)."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        work()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_many_chunks_are_not_held_together(tmp_path, fmt):
+    """16 chunks of 2 blocks each: the writer never holds the chunks together (no copy of the
+    run's columns). A parquet writer holds nothing in Python; a CSV writer at most two
+    formatted blocks per thread (one thread per core) and the one a thread is making."""
+    rows = 2 * CSV_BLOCK_ROWS
+    data = np.random.default_rng(9).standard_normal((10, 16 * rows))
+    cols = {f"c{i}": data[i] for i in range(len(data))}
+    cuts = range(rows, 16 * rows, rows)
+    path = tmp_path / timeseries_name(fmt)
+    write_timeseries(path, {"t": np.zeros(1)}, fmt)  # the libraries loaded before measuring
+    peak = _peak_bytes(lambda: _write_chunks(path, cols, cuts, fmt))
+    chunk_bytes = data.nbytes // 16
+    if fmt == "parquet":
+        assert peak < chunk_bytes / 4, (peak, chunk_bytes)
+    else:
+        threads = (
+            len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        )
+        block_text = path.stat().st_size / (16 * rows) * CSV_BLOCK_ROWS
+        assert peak < (3 * (threads or 1) + 2) * block_text, (peak, block_text)
