@@ -26,6 +26,7 @@ from hydromanip.studies.correlation import (
     correlation_table,
     format_table,
     lagged_correlation,
+    modal_share,
     spearman,
     windowed_cross_correlation,
     windowed_moments,
@@ -720,6 +721,37 @@ def test_a_measure_at_one_value_for_95_percent_of_the_samples_is_degenerate(zero
         assert "degenerate: 0 at 95.0 % of samples" in format_table(out)
     else:
         assert row.spearman is not None and row.spearman_ci95 is not None
+
+
+def _modal_oracle(x: np.ndarray) -> tuple[float, float | None]:
+    """modal_share by its definition, pair by pair: the sorted finite values, each counting
+    those from it onward within 1e-13 max |x| of it (the first largest count wins, its run's
+    middle value), then +inf, -inf and NaN as one value each."""
+    xs = np.sort(x[np.isfinite(x)])
+    best, value = 0, None
+    if xs.size:
+        tol = 1e-13 * np.abs(xs).max()
+        counts = [int(np.sum(xs[i:] <= xs[i] + tol)) for i in range(xs.size)]
+        i = int(np.argmax(counts))
+        best, value = counts[i], float(xs[i + counts[i] // 2])
+    for v, hits in ((np.inf, x == np.inf), (-np.inf, x == -np.inf), (None, np.isnan(x))):
+        if int(hits.sum()) > best:
+            best, value = int(hits.sum()), v
+    return best / x.size, value
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    hnp.arrays(
+        float,
+        st.integers(1, 60),
+        elements=st.sampled_from([0.0, -0.0, 1e-300, -1e-300, 1.0, 1.0 + 1e-14, 2.0, -3.5])
+        | st.sampled_from([np.inf, -np.inf, np.nan])
+        | st.floats(-10, 10),
+    )
+)
+def test_modal_share_counts_the_values_within_the_tolerance_as_one(x: np.ndarray) -> None:
+    assert modal_share(x) == _modal_oracle(x)
 
 
 def test_infinite_at_most_samples_is_degenerate_too() -> None:

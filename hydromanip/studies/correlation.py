@@ -412,8 +412,8 @@ def modal_share(x: object) -> tuple[float, float | None]:
     xs = np.sort(a[np.isfinite(a)])
     best, value = 0, None
     if xs.size:
-        tol = _FLAT_RTOL * float(np.max(np.abs(xs)))
-        counts = np.searchsorted(xs, xs + tol, side="right") - np.arange(xs.size)
+        tol = _FLAT_RTOL * max(-float(xs[0]), float(xs[-1]))  # max |x|, of a sorted x
+        counts = _run_counts(xs, tol)
         i = int(np.argmax(counts))
         best, value = int(counts[i]), float(xs[i + counts[i] // 2])
     for v in (math.inf, -math.inf):
@@ -422,6 +422,17 @@ def modal_share(x: object) -> tuple[float, float | None]:
     if (c := int(np.count_nonzero(np.isnan(a)))) > best:
         best, value = c, None
     return best / a.size, value
+
+
+def _run_counts(xs: np.ndarray, tol: float) -> np.ndarray:
+    """Per value of a sorted ``xs``, how many values from it onward are <= it + ``tol``.
+
+    It is 1 wherever the next value exceeds it + tol; only the other values are searched."""
+    ends = xs + tol
+    counts = np.ones(xs.size, dtype=np.intp)
+    more = np.flatnonzero(xs[1:] <= ends[:-1])
+    counts[more] = np.searchsorted(xs, ends[more], side="right") - more
+    return counts
 
 
 def _sign(rho: float | None) -> int:
