@@ -213,6 +213,29 @@ def test_rate_law_of_a_batch_equals_the_rate_law_of_each_sample_alone():
             np.testing.assert_allclose(batch[k], alone, rtol=0, atol=1e-12)
 
 
+def test_the_batchs_lu_solve_equals_the_svd_inverse_it_replaces():
+    # rate_law._Solver (the batch's fast path) against apply_inverse(damped_inverse(J)): 3x3
+    # Jacobians from well conditioned (the LU solve) to damped and rank deficient (the SVD);
+    # both are backward stable, so they differ by ~cond eps |J^+ b|
+    rng = np.random.default_rng(31)
+    J = rng.normal(size=(300, 3, 3))
+    J[:40, 0] = J[:40, 1] * (1 + 1e-6)  # damped
+    J[40:60, 0] = J[40:60, 1] * (1 + 1e-3)  # s_1 / s_3 ~ 1e3: undamped, SVD
+    J[60:70, :, 0] = 0.0  # rank deficient
+    J[70:80] *= 1e-9  # small but well conditioned: scale free
+    b = rng.normal(size=(300, 3))
+    inv = rate_law.damped_inverse(J)
+    solver = rate_law._Solver(J)
+    assert np.array_equal(solver.damped, inv.damped) and solver.easy[80:].sum() > 150
+    assert not solver.easy[:70].any()
+    plain, fast = rate_law.apply_inverse(inv, b), solver(b)
+    s = np.linalg.svd(J, compute_uv=False)
+    cond = s[:, 0] / np.maximum(s[:, -1], 1e-300)
+    bound = 16 * np.finfo(float).eps * cond * np.linalg.norm(plain, axis=1)
+    assert (np.linalg.norm(fast - plain, axis=1) <= bound)[solver.easy].all()
+    assert np.array_equal(fast[~solver.easy], plain[~solver.easy])  # the same SVD there
+
+
 def test_undamped_rate_law_is_the_pseudo_inverse():
     # the SVD formula against numpy's pinv (square: the inverse) and the null-space projector
     rng = np.random.default_rng(24)

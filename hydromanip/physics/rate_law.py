@@ -11,7 +11,9 @@ v_ref the reference velocity (dx_ref; omega_ref, 0 where held), k the feedback g
 null-space posture k_p (q_mid - q) of a redundant arm. J^+ is the damped least-squares inverse
 V diag(s_i / (s_i^2 + lambda^2)) U^T from the SVD J = U diag(s) V^T: lambda = 0 (the
 pseudo-inverse, J^-1 for a square J) unless s_min < DAMP_BELOW s_max, then
-lambda = _DAMPING s_max (Maciejewski & Klein).
+lambda = _DAMPING s_max (Maciejewski & Klein). Where a 3x3 J is far from damping
+(s_max / s_min < 100), the batch's J^-1 b is an LU solve instead (:class:`_Solver`; the
+same quantity; the one sample of an RK4 stage keeps the SVD, cheaper there).
 
 The accelerations are the time derivative of the law,
 
@@ -37,6 +39,7 @@ import pinocchio as pin
 from hydromanip._chunks import CHUNK, chunks
 from hydromanip.errors import ConfigError
 from hydromanip.model.arm import Arm
+from hydromanip.physics import _fast
 from hydromanip.physics.batch import Chain, Poses, as_array, point_bias_acceleration
 from hydromanip.physics.ik import joint_ranges
 from hydromanip.physics.kinematics import _LWA, EndEffector, chain_of, task_rows
@@ -199,6 +202,35 @@ def damped_inverse(J: np.ndarray) -> Inverse:
     return Inverse(U, g, Vt, damped)
 
 
+class _Solver:
+    """``apply_inverse(damped_inverse(J), b, z)`` for each right-hand side of one batch J.
+
+    Where J is 3x3 and its closed-form singular values (:mod:`hydromanip.physics._fast`) show
+    s_1 / s_3 < 100 (far from DAMP_BELOW: never damped), J^+ = J^-1 and J^+ b is an LU solve
+    (backward stable: its error, like the SVD's, is about s_1 / s_3 eps relative); the SVD's
+    damped inverse serves every other sample. The batched SVD of 3x3 matrices costs ~5 us a
+    matrix, the closed form and two solves ~1 us (docs/performance.md).
+    """
+
+    def __init__(self, J: np.ndarray) -> None:
+        easy = np.zeros(len(J), dtype=bool)
+        if J.shape[1:] == (3, 3):
+            easy = _fast._closed_form_3x3(J)[2]
+        self.easy, self.hard = easy, ~easy
+        self.J, self.inv = J[easy], damped_inverse(J[self.hard])
+        self.damped = np.zeros(len(J), dtype=bool)
+        self.damped[self.hard] = self.inv.damped
+
+    def __call__(self, b: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """J^+ b (N, n), plus (I - J^+ J) z as :func:`apply_inverse`."""
+        out = np.empty((len(b), self.inv.Vt.shape[2]))
+        if len(self.J):
+            out[self.easy] = np.linalg.solve(self.J, b[self.easy][..., None])[..., 0]
+        hard = None if z is None else z[self.hard]
+        out[self.hard] = apply_inverse(self.inv, b[self.hard], hard)
+        return out
+
+
 def apply_inverse(inv: Inverse, b: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
     """J^+ b (N, n) for b (N, m), plus the projection (I - J^+ J) z of ``z`` (N, n) on the
     null space of J where J has fewer rows than columns."""
@@ -300,18 +332,18 @@ class RateLaw:
     def _motion(self, Q: np.ndarray, ref: Reference) -> Motion:
         kin = self._kinematics(Q)
         b, z = self._rhs(kin, ref), self._posture(Q)
-        inv = damped_inverse(kin.J)
-        dq = apply_inverse(inv, b, z)
+        solve = _Solver(kin.J)
+        dq = solve(b, z)
         dJdq, dJ = self._bias(kin, Q, dq)
         w, k = self.w, self.gain
         db = w * ref.a + k * (w * ref.v - np.einsum("nij,nj->ni", kin.J, dq))
         dz = None if self.finite is None else -POSTURE_GAIN * np.where(self.finite, dq, 0.0)
-        ddq = apply_inverse(inv, db - dJdq, dz)
+        ddq = solve(db - dJdq, dz)
         if z is not None and dz is not None and dJ is not None:  # redundant: exact where undamped
-            u = ~inv.damped
+            u = ~solve.damped
             ddq[u] = _redundant_derivative(kin.J[u], dJ[u], b[u], db[u], z[u], dz[u])
         error = np.linalg.norm(kin.x[:, self.rows.pos] - ref.x, axis=1)
-        return Motion(dq, ddq, inv.damped, error)
+        return Motion(dq, ddq, solve.damped, error)
 
     def _posture(self, Q: np.ndarray) -> np.ndarray | None:
         """The null-space preference z = k_p (q_mid - q) of a redundant arm (None: none)."""
