@@ -2,6 +2,14 @@
 accelerations by Savitzky-Golay differentiation, and the :class:`JointTrajectory` of the
 analysis, with no inverse kinematics (docs/physics.md §4.4).
 
+The motion comes in chunks of samples (:func:`log_motion_chunks`), so that memory does not
+grow with the log beyond its own arrays (and, where it is resampled, the spline's
+coefficients). A chunk [a, b) is differentiated on q[a - h : b + h] (h half the window,
+clipped at the log's ends, and at least the first or last whole window near an end) and
+keeps the middle: inside, the same convolution as over the whole log; within half a window of
+either end, the same polynomial fitted to the first or last window. :func:`log_motion` is the
+whole log as one chunk.
+
 scipy.signal and scipy.interpolate are imported by the functions that use them: each costs
 more to import than a default run (a circle) spends on any step, and only a joint log needs
 them.
@@ -10,11 +18,13 @@ them.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any
 
 import numpy as np
 
+from hydromanip._chunks import chunks
 from hydromanip.errors import InputError
 from hydromanip.model.arm import Arm
 from hydromanip.physics.kinematics import evaluate
@@ -27,6 +37,13 @@ SG_HALF_WIDTH = 0.05
 SG_MIN_WINDOW, SG_ORDER = 7, 3
 #: Relative spread of the sample intervals below which a log counts as uniformly sampled.
 UNIFORM_RTOL = 1e-6
+#: Samples per chunk of :func:`log_motion_chunks`: 4x the batch evaluators' cache-sized
+#: :data:`hydromanip._chunks.CHUNK`, since this is the unit that goes through the whole
+#: analysis and out to a file. The per-chunk costs (two Savitzky-Golay calls with their edge
+#: fits, the halo of 2 h samples: 0.08% at 500 Hz, 1.5% at 10 kHz, a row group of the output)
+#: are then negligible, and the chunk's working set (~2 kB a sample through the whole
+#: analysis: ~130 MB) stays a fixed cost below 10% of 150 B x 10^7 samples.
+CHUNK_SAMPLES = 65536
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +100,23 @@ def sg_window(rate: float) -> int:
     return max(SG_MIN_WINDOW, 2 * round(SG_HALF_WIDTH * rate) + 1)
 
 
+def _check_length(n: int, rate: float, source: str) -> int:
+    """The Savitzky-Golay window at ``rate`` [Hz] (:func:`sg_window`).
+
+    Raises:
+        InputError: ``n`` samples, fewer than the window.
+    """
+    w = sg_window(rate)
+    if n < w:
+        raise InputError(
+            f"{source}: {n} rows, but differentiating q needs at least {w} (a "
+            f"{w}-sample Savitzky-Golay window at {rate:.6g} Hz); give a longer log or the "
+            "d_ and dd_ columns",
+            params=("joint_trajectory",),
+        )
+    return w
+
+
 def differentiate(
     q: np.ndarray, rate: float, source: str = "the joint log"
 ) -> tuple[np.ndarray, np.ndarray, int]:
@@ -95,61 +129,146 @@ def differentiate(
     """
     from scipy.signal import savgol_filter  # heavy and optional: see the module docstring
 
-    w = sg_window(rate)
-    if len(q) < w:
-        raise InputError(
-            f"{source}: {len(q)} rows, but differentiating q needs at least {w} (a "
-            f"{w}-sample Savitzky-Golay window at {rate:.6g} Hz); give a longer log or the "
-            "d_ and dd_ columns",
-            params=("joint_trajectory",),
-        )
+    w = _check_length(len(q), rate, source)
     kw = dict(window_length=w, polyorder=SG_ORDER, delta=1.0 / rate, axis=0, mode="interp")
     return savgol_filter(q, deriv=1, **kw), savgol_filter(q, deriv=2, **kw), w
 
 
-class Resampled(NamedTuple):
-    """A log on a uniform grid (:func:`resample`).
+def _halo(a: int, b: int, n: int, window: int) -> tuple[int, int]:
+    """Rows [lo, hi) of q whose :func:`differentiate` gives rows [a, b) of the whole log's: h =
+    window // 2 either side, clipped at the ends, and there at least the first or last
+    ``window`` rows (the fits of mode "interp"); ``n`` >= ``window``."""
+    h = window // 2
+    lo, hi = max(0, a - h), min(n, b + h)
+    if lo == 0:
+        hi = max(hi, window)
+    if hi == n:
+        lo = min(lo, n - window)
+    return lo, hi
+
+
+@dataclass(frozen=True, eq=False)
+class _Grid:
+    """The log's columns on the analysis grid, row ranges at a time (:func:`_grid`).
 
     Attributes:
-        t: Times [s], (N,).
-        arrays: The arrays on them, by name.
-        rate: The grid's rate [Hz].
+        n: Samples N of the grid.
+        rate: Its rate [Hz].
         log_rate: The log's median rate [Hz].
-        resampled: False where the log was already uniform at that rate (returned as is).
+        t0: The log's first time [s].
+        t: The log's times [s] (N,), or None where resampled (the grid is t0 + k / rate).
+        columns: The log's arrays by name ("q", "dq", "ddq", "pA_<joint>", "pB_<joint>"),
+            or where resampled their not-a-knot cubic splines (scipy CubicSpline: 4
+            coefficients a sample and column, 32 bytes).
     """
 
-    t: np.ndarray
-    arrays: dict[str, np.ndarray]
+    n: int
     rate: float
     log_rate: float
-    resampled: bool
+    t0: float
+    t: np.ndarray | None
+    columns: dict[str, Any]
+
+    def times(self, lo: int, hi: int) -> np.ndarray:
+        """Times [s] of rows [lo, hi) (from the log's clock)."""
+        return self.t0 + np.arange(lo, hi) / self.rate if self.t is None else self.t[lo:hi]
+
+    def rows(self, name: str, lo: int, hi: int) -> np.ndarray:
+        """Rows [lo, hi) of column ``name``: a view of the log's array, or the spline there."""
+        col = self.columns[name]
+        return col(self.times(lo, hi)) if self.t is None else col[lo:hi]
 
 
-def resample(t: np.ndarray, arrays: dict[str, np.ndarray], rate: float | None) -> Resampled:
+def _grid(t: np.ndarray, arrays: dict[str, np.ndarray], rate: float | None) -> _Grid:
     """The log on a uniform grid from t[0] at ``rate`` [Hz] (default the median rate), each
-    array by a not-a-knot cubic spline (scipy.interpolate.CubicSpline); unchanged where the
-    log is already uniform at that rate."""
+    array by a not-a-knot cubic spline (scipy.interpolate.CubicSpline, built once over the
+    whole log); the arrays as they are where the log is already uniform at that rate."""
     from scipy.interpolate import CubicSpline  # heavy and optional: see the module docstring
 
     step = np.diff(t)
     log_rate = 1.0 / float(np.median(step))
     rate = log_rate if rate is None else float(rate)
     uniform = np.ptp(step) <= UNIFORM_RTOL * np.median(step)
+    t0 = float(t[0])
     if uniform and abs(rate / log_rate - 1) <= UNIFORM_RTOL:
-        return Resampled(t, arrays, log_rate, log_rate, False)
+        return _Grid(len(t), log_rate, log_rate, t0, t, arrays)
     n = math.floor((t[-1] - t[0]) * rate * (1 + 1e-12)) + 1
-    tt = t[0] + np.arange(n) / rate
-    out = {k: CubicSpline(t, a, axis=0)(tt) for k, a in arrays.items()}
-    return Resampled(tt, out, rate, log_rate, True)
+    splines = {k: CubicSpline(t, a, axis=0) for k, a in arrays.items()}
+    return _Grid(n, rate, log_rate, t0, None, splines)
 
 
-def log_motion(
-    arm: Arm, log: JointLog, rate: float | None = None, task: Task | None = None
-) -> tuple[JointTrajectory, LogTiming, dict[str, np.ndarray]]:
-    """(trajectory, timing, measured pressures) of a joint log: resampled (:func:`resample`),
-    dq and ddq from the log or :func:`differentiate`, x_ref the forward kinematics of q and
-    dx_ref = J dq (no path to follow: the tracking error is zero by definition)."""
-    task = task or Task()
+@dataclass(frozen=True, eq=False)
+class LogMotion:
+    """The motion of a joint log, chunk by chunk (:func:`log_motion_chunks`).
+
+    Attributes:
+        timing: How the log is sampled for the analysis.
+        samples: Samples N of the analysis.
+        chunk: Samples per chunk of :meth:`chunks`.
+        task: The task space of the trajectories.
+    """
+
+    timing: LogTiming
+    samples: int
+    chunk: int
+    task: Task
+    _arm: Arm = field(repr=False)
+    _grid: _Grid = field(repr=False)
+
+    def chunks(self) -> Iterator[tuple[JointTrajectory, dict[str, np.ndarray]]]:
+        """(trajectory, measured pressures) of rows [0, chunk), [chunk, 2 chunk), ... up to
+        N, each :meth:`rows`."""
+        for sl in chunks(self.samples, self.chunk):
+            yield self.rows(sl.start, sl.stop)
+
+    def rows(self, a: int, b: int) -> tuple[JointTrajectory, dict[str, np.ndarray]]:
+        """(trajectory, measured pressures [Pa] by "pA_<joint>", "pB_<joint>") of rows [a, b)
+        (0 <= a < b <= N): t [s] from the first sample, q, dq and ddq as given or by
+        :func:`differentiate` of q over :func:`_halo`, x_ref [m] the forward kinematics of q,
+        dx_ref = J dq [m/s]; the rows a..b of the whole log's."""
+        g, w = self._grid, self.timing.window
+        lo, hi = _halo(a, b, g.n, w) if w else (a, b)
+        q_halo = g.rows("q", lo, hi)
+        q = q_halo[a - lo : b - lo]
+        if w:
+            d1, d2, _ = differentiate(q_halo, g.rate, self.timing.source)
+        dq = g.rows("dq", a, b) if "dq" in g.columns else d1[a - lo : b - lo]
+        ddq = g.rows("ddq", a, b) if "ddq" in g.columns else d2[a - lo : b - lo]
+        kin = evaluate(self._arm, q, (0, 1, 2))
+        traj = JointTrajectory(
+            t=g.times(a, b) - g.t0,
+            q=q,
+            dq=dq,
+            ddq=ddq,
+            x_ref=kin.x,
+            dx_ref=(kin.J @ dq[..., None])[..., 0],
+            task=self.task,
+            damped=np.zeros(b - a, dtype=bool),
+        )
+        measured = {k: g.rows(k, a, b) for k in g.columns if k.startswith(("pA_", "pB_"))}
+        return traj, measured
+
+
+def log_motion_chunks(
+    arm: Arm,
+    log: JointLog,
+    rate: float | None = None,
+    task: Task | None = None,
+    chunk: int = CHUNK_SAMPLES,
+) -> LogMotion:
+    """The motion of a joint log in chunks of at most ``chunk`` samples: resampled at
+    ``rate`` [Hz] where needed (:func:`_grid`), dq and ddq from the log or
+    :func:`differentiate`, x_ref the forward kinematics of q and dx_ref = J dq (no path to
+    follow: the tracking error is zero by definition). The log is checked here, before any
+    chunk; a chunk's memory is its own rows' (and a halo's), never the whole log's.
+
+    Raises:
+        InputError: Times not increasing, fewer than 2 rows, or fewer than a Savitzky-Golay
+            window where q is differentiated.
+        ValueError: ``chunk`` < 1.
+    """
+    if chunk < 1:
+        raise ValueError(f"chunk must be at least 1 sample, got {chunk}")
     t = np.asarray(log.t, float)
     check_times(t, log.source, params=("joint_trajectory",))
     if len(t) < 2:
@@ -159,34 +278,25 @@ def log_motion(
         )
     arrays = {"q": log.q} | {k: v for k, v in (("dq", log.dq), ("ddq", log.ddq)) if v is not None}
     arrays |= {f"pA_{k}": v for k, v in log.pA.items()} | {f"pB_{k}": v for k, v in log.pB.items()}
-    t, arrays, rate, log_rate, resampled = resample(t, arrays, rate)
-    q = arrays["q"]
-    window = 0
-    if "dq" in arrays and "ddq" in arrays:
-        dq, ddq = arrays["dq"], arrays["ddq"]
-    else:
-        d1, d2, window = differentiate(q, rate, log.source)
-        dq, ddq = arrays.get("dq", d1), arrays.get("ddq", d2)
-    kin = evaluate(arm, q, (0, 1, 2))
-    x_ref = kin.x
-    dx_ref = (kin.J @ dq[..., None])[..., 0]
-    traj = JointTrajectory(
-        t=t - t[0],
-        q=q,
-        dq=dq,
-        ddq=ddq,
-        x_ref=x_ref,
-        dx_ref=dx_ref,
-        task=task,
-        damped=np.zeros(len(t), dtype=bool),
-    )
+    g = _grid(t, arrays, rate)
+    given = "dq" in arrays and "ddq" in arrays
+    window = 0 if given else _check_length(g.n, g.rate, log.source)
     timing = LogTiming(
-        rate=rate,
-        log_rate=log_rate,
-        resampled=resampled,
+        rate=g.rate,
+        log_rate=g.log_rate,
+        resampled=g.t is None,
         window=window,
-        period=float(t[-1] - t[0]),
+        period=float(g.times(g.n - 1, g.n)[0] - g.t0),
         source=log.source,
     )
-    measured = {k: v for k, v in arrays.items() if k.startswith(("pA_", "pB_"))}
-    return traj, timing, measured
+    return LogMotion(timing, g.n, chunk, task or Task(), arm, g)
+
+
+def log_motion(
+    arm: Arm, log: JointLog, rate: float | None = None, task: Task | None = None
+) -> tuple[JointTrajectory, LogTiming, dict[str, np.ndarray]]:
+    """(trajectory, timing, measured pressures) of a joint log: :func:`log_motion_chunks`
+    as one chunk of all its samples."""
+    motion = log_motion_chunks(arm, log, rate, task)
+    traj, measured = motion.rows(0, motion.samples)
+    return traj, motion.timing, measured
