@@ -37,6 +37,8 @@ _SOURCES = {
     "Result": "studies.pipeline",
     "analyse_circle": "studies.pipeline",
     "analyse_trajectory": "studies.pipeline",
+    "Run": "studies.stream",
+    "analyse_chunks": "studies.stream",
     "DEFAULT_ACTUATORS": "model.robot",
     "DEFAULT_ROBOT": "model.robot",
     "Robot": "model.robot",

@@ -125,6 +125,38 @@ def motion_direction(v: np.ndarray) -> np.ndarray:
     return np.where(d == 0, 1.0, d)
 
 
+#: Metadata key of a drive field that is sized from the task, not read from the ``[circuit]``
+#: table (:meth:`Drive.for_task`).
+TASK_SIZED = "task_sized"
+
+
+class TaskPeaks(NamedTuple):
+    """What a drive sizes from its whole task (docs/physics.md §14.11), gathered chunk by chunk
+    of a long run.
+
+    Attributes:
+        samples: Samples seen.
+        tau_square_sum: Sum over the samples of each actuator joint's torque squared
+            [N^2 m^2], (n,).
+        dq_peak: Largest |joint rate| of each actuator's joint [rad/s], (n,).
+        demand_peak: A fixed pump's largest flow demand [m^3/s] (0 for other drives).
+    """
+
+    samples: int
+    tau_square_sum: np.ndarray
+    dq_peak: np.ndarray
+    demand_peak: float = 0.0
+
+    def merge(self, other: TaskPeaks) -> TaskPeaks:
+        """The peaks of both sets of samples."""
+        return TaskPeaks(
+            self.samples + other.samples,
+            self.tau_square_sum + other.tau_square_sum,
+            np.maximum(self.dq_peak, other.dq_peak),
+            max(self.demand_peak, other.demand_peak),
+        )
+
+
 @dataclass(frozen=True)
 class Hydraulics:
     """The state of a drive at every sample, shape (N, n) each (the per-actuator constants (n,),
@@ -291,9 +323,22 @@ class Drive(ABC):
     def from_circuit(cls, circuit: Circuit) -> Drive:
         """The drive of the actuators TOML's ``[circuit]`` table: each field of the drive is
         the table's value of the same name."""
-        # Every concrete drive is a dataclass (the abstract base is not).
-        names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
+        # Every concrete drive is a dataclass (the abstract base is not); what a drive sizes
+        # from its task (``TASK_SIZED``) is not in the table.
+        names = [f.name for f in fields(cls) if not f.metadata.get(TASK_SIZED)]  # type: ignore[arg-type]
         return cls(**{name: getattr(circuit, name) for name in names})
+
+    def task_peaks(
+        self, arm: Arm, F: np.ndarray, v: np.ndarray, tau: np.ndarray, dq: np.ndarray
+    ) -> TaskPeaks | None:
+        """What this drive sizes from the task, over the samples given (one chunk of a run):
+        None for a drive that sizes nothing; :meth:`TaskPeaks.merge` combines chunks."""
+        return None
+
+    def for_task(self, arm: Arm, peaks: TaskPeaks) -> Drive:
+        """The drive sized for the whole task of ``peaks`` (:meth:`task_peaks` over every
+        chunk): its :meth:`state` on any chunk is that of the whole run's state on it."""
+        return self
 
     @property
     @abstractmethod
@@ -612,6 +657,11 @@ class ConstantPressure(_HydraulicDrive):
 FLOW_RTOL = 1e-9
 
 
+def _pump_line(flow: float) -> str:
+    """What a fixed pump sized from the task states (``Hydraulics.sized``)."""
+    return f"fixed pump: pump_flow = the task's peak demand, {flow:.6g} m^3/s"
+
+
 @dataclass(frozen=True)
 class FixedPump(ConstantPressure):
     """A fixed-displacement pump at constant speed (docs/physics.md §14.12): it delivers
@@ -624,6 +674,26 @@ class FixedPump(ConstantPressure):
     """
 
     pump_flow: float | None
+    sized_as: tuple[str, ...] = field(default=(), kw_only=True, metadata={TASK_SIZED: True})
+
+    def _demand(self, arm: Arm, sec: _Sections) -> np.ndarray:
+        """The pump's flow demand [m^3/s], (N,): the sections' inlet flows and the valves'
+        leakage."""
+        leak = leakage_flow(self.valve_leakage, self.supply_pressure - self.tank_pressure)
+        return sec.Q.sum(axis=1) + arm.n * leak
+
+    def task_peaks(self, arm, F, v, tau, dq) -> TaskPeaks | None:
+        """The peak demand, where ``pump_flow`` is sized from the task."""
+        if self.pump_flow is not None:
+            return None
+        demand = self._demand(arm, self._sections(arm, np.asarray(F, float), v, self._law))
+        peak = float(demand.max()) if len(demand) else 0.0
+        return TaskPeaks(len(demand), np.zeros(arm.n), np.zeros(arm.n), peak)
+
+    def for_task(self, arm: Arm, peaks: TaskPeaks) -> Drive:
+        if self.pump_flow is not None:
+            return self
+        return replace(self, pump_flow=peaks.demand_peak, sized_as=(_pump_line(peaks.demand_peak),))
 
     def state(
         self,
@@ -637,14 +707,12 @@ class FixedPump(ConstantPressure):
         F, v = np.asarray(F, float), np.asarray(v, float)
         sec = self._sections(arm, F, v, self._law)
         p_s = self.supply_pressure
-        demand = sec.Q.sum(axis=1) + arm.n * leakage_flow(
-            self.valve_leakage, p_s - self.tank_pressure
-        )
+        demand = self._demand(arm, sec)
         flow = self.pump_flow
-        sized: tuple[str, ...] = ()
+        sized = self.sized_as
         if flow is None:
             flow = float(demand.max()) if len(demand) else 0.0
-            sized = (f"fixed pump: pump_flow = the task's peak demand, {flow:.6g} m^3/s",)
+            sized = (_pump_line(flow),)
         ok = demand <= flow * (1 + FLOW_RTOL)
         relief = p_s * (flow - demand)
         return self._valve_state(arm, F, v, sec, p_s, relief=relief, ok=ok[:, None], sized=sized)
@@ -856,6 +924,11 @@ def sized_motor(joint: str, tau: np.ndarray, dq: np.ndarray, ideal: bool = False
     gives zero). ``ideal``: the same gear and constant, lossless (R = 0, eta_g = 1, P0 = 0)."""
     rms = float(np.sqrt(np.mean(np.square(tau)))) if len(tau) else 0.0
     peak = float(np.abs(dq).max()) if len(dq) else 0.0
+    return _motor_for(joint, rms, peak, ideal)
+
+
+def _motor_for(joint: str, rms: float, peak: float, ideal: bool) -> Motor:
+    """:func:`sized_motor` from the task's RMS torque [N m] and peak rate [rad/s]."""
     torque = SIZING_TORQUE_FACTOR * rms if rms > 0 else FALLBACK_TORQUE
     rate = peak if peak > 0 else FALLBACK_RATE
     G = NOMINAL_MOTOR_SPEED / rate
@@ -866,6 +939,15 @@ def sized_motor(joint: str, tau: np.ndarray, dq: np.ndarray, ideal: bool = False
     R = NOMINAL_COPPER_FRACTION * torque * rate / current**2
     P0 = NOMINAL_IDLE_FRACTION * torque * rate
     return Motor(joint, G, k_t, R, NOMINAL_GEAR_EFFICIENCY, idle_power=P0)
+
+
+def _motor_line(m: Motor) -> str:
+    """What a motor sized from the task states (``Hydraulics.sized``)."""
+    return (
+        f"{m.joint}: motor sized from the task (rated torque {SIZING_TORQUE_FACTOR:g} x RMS, "
+        f"3000 rpm at the peak rate): G = {m.gear_ratio:.4g}, k_t = {m.torque_constant:.4g} "
+        f"N m/A, R = {m.resistance:.4g} ohm, P0 = {m.idle_power:.3g} W"
+    )
 
 
 def _ideal_motor(m: Motor) -> Motor:
@@ -894,6 +976,30 @@ class Electric(Drive):
     supply: Stage = field(default=Stage(), kw_only=True)
     bus: str = field(default="per_actuator", kw_only=True)
     ideal: bool = field(default=False, kw_only=True)
+    sized_as: tuple[str, ...] = field(default=(), kw_only=True, metadata={TASK_SIZED: True})
+
+    def task_peaks(self, arm, F, v, tau, dq) -> TaskPeaks | None:
+        """The joints' torque squares and peak rates, where a motor is sized from the task."""
+        named = {m.joint for m in self.motors}
+        if all(a.joint in named for a in arm.actuators):
+            return None
+        tau, w = np.asarray(tau, float), np.asarray(dq, float)
+        peak = np.abs(w).max(axis=0) if len(w) else np.zeros(arm.n)
+        return TaskPeaks(len(tau), np.square(tau).sum(axis=0), peak)
+
+    def for_task(self, arm: Arm, peaks: TaskPeaks) -> Drive:
+        """Every motor named: those sized from the task's RMS torque and peak rate, and the
+        lines that say so (``sized_as``)."""
+        named = {m.joint: m for m in self.motors}
+        motors, lines = [], []
+        for i, act in enumerate(arm.actuators):
+            m = named.get(act.joint)
+            if m is None:
+                rms = math.sqrt(peaks.tau_square_sum[i] / peaks.samples) if peaks.samples else 0.0
+                m = _motor_for(act.joint, rms, float(peaks.dq_peak[i]), self.ideal)
+                lines.append(_motor_line(m))
+            motors.append(m)
+        return replace(self, motors=tuple(motors), sized_as=self.sized_as + tuple(lines))
 
     @property
     def pressure_bounds(self) -> tuple[float, float]:
@@ -919,14 +1025,9 @@ class Electric(Drive):
             m = named.get(act.joint)
             if m is None:
                 m = sized_motor(act.joint, tau[:, i], dq[:, i], self.ideal)
-                sized.append(
-                    f"{act.joint}: motor sized from the task (rated torque {SIZING_TORQUE_FACTOR:g}"
-                    f" x RMS, 3000 rpm at the peak rate): G = {m.gear_ratio:.4g}, "
-                    f"k_t = {m.torque_constant:.4g} N m/A, R = {m.resistance:.4g} ohm, "
-                    f"P0 = {m.idle_power:.3g} W"
-                )
+                sized.append(_motor_line(m))
             out.append(_ideal_motor(m) if self.ideal else m)
-        return tuple(out), tuple(sized)
+        return tuple(out), self.sized_as + tuple(sized)
 
     def state(
         self,

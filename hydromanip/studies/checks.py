@@ -11,6 +11,7 @@ import numpy as np
 from hydromanip.errors import FeasibilityError, FeasibilityWarning, SingularityWarning
 from hydromanip.physics.joint_motion import LogTiming
 from hydromanip.physics.paths import Circle
+from hydromanip.studies.stream import Run, run_of
 
 if TYPE_CHECKING:
     from hydromanip.studies.pipeline import Result
@@ -24,31 +25,27 @@ _LIMITS = {
 }
 
 
-def _task(result: Result) -> tuple[str, str]:
+def _task(run: Run) -> tuple[str, str]:
     """What the run followed and what to change in it: (noun, remedy)."""
-    if isinstance(result.path, LogTiming):
+    if isinstance(run.path, LogTiming):
         return "joint log", "check the log's values and units"
-    if isinstance(result.path, Circle):
+    if isinstance(run.path, Circle):
         return "path", "move or shrink the circle"
     return "path", "move the path's waypoints"
 
 
-def singular_message(result: Result) -> str | None:
+def singular_message(run: Run | Result) -> str | None:
     """The warning for singular samples of the Jacobian (MVE/MFE) or of the power map K_L
     (a zero moment arm), or None if there are none."""
-    t = result.traj.t
+    run = run if isinstance(run, Run) else run_of(run)
     parts = []
     for prefix, what in (("mve", "the Jacobian J"), ("mpe", "the power map K_L")):
-        singular = np.asarray(result.measures[prefix].singular, dtype=bool)
-        if singular.any():
-            first = int(np.argmax(singular))
-            parts.append(
-                f"{what} at {int(singular.sum())} of {len(t)} samples, first at "
-                f"t = {t[first]:.3f} s"
-            )
+        count, first = run.singular[prefix]
+        if count:
+            parts.append(f"{what} at {count} of {run.samples} samples, first at t = {first:.3f} s")
     if not parts:
         return None
-    noun, remedy = _task(result)
+    noun, remedy = _task(run)
     # a joint log's poses are what was measured: nothing to move
     fix = "" if noun == "joint log" else f"; {remedy} for finite measures"
     return (
@@ -57,16 +54,14 @@ def singular_message(result: Result) -> str | None:
     )
 
 
-def feasibility_message(result: Result, strict: bool = False) -> str | None:
+def feasibility_message(run: Run | Result, strict: bool = False) -> str | None:
     """What is violated along the path (or joint log), where first and by how much, and what
     that means for the files: flagged rows, or with ``strict`` nothing written; None if nothing
     is violated."""
-    feasible = np.asarray(result.feasible, dtype=bool)
-    if feasible.all():
+    run = run if isinstance(run, Run) else run_of(run)
+    report = run.feasibility
+    if report["feasible"]:
         return None
-    report = result.feasibility
-    t = result.traj.t
-    first = int(np.argmin(feasible))
     parts = []
     for key, (label, unit, factor) in _LIMITS.items():
         part = report.get(key, {})
@@ -79,7 +74,7 @@ def feasibility_message(result: Result, strict: bool = False) -> str | None:
         parts.append(
             f"{label} ({name} by {-worst * factor:.3g} {unit}, {part['violating_samples']} samples)"
         )
-    noun, remedy = _task(result)
+    noun, remedy = _task(run)
     if strict:
         files = "nothing was written (strict mode makes a violated limit an error)"
     else:
@@ -88,22 +83,24 @@ def feasibility_message(result: Result, strict: bool = False) -> str | None:
         )
     end = "" if strict else "; strict mode makes this an error"
     return (
-        f"the {noun} is infeasible at {int((~feasible).sum())} of {len(t)} samples, first at "
-        f"t = {t[first]:.3f} s: {', '.join(parts) or 'limits'} violated; {files}; {remedy}, or "
-        f"change the actuators{end}"
+        f"the {noun} is infeasible at {report['infeasible_samples']} of {run.samples} samples, "
+        f"first at t = {run.first_infeasible_t:.3f} s: {', '.join(parts) or 'limits'} violated; "
+        f"{files}; {remedy}, or change the actuators{end}"
     )
 
 
-def check_result(result: Result, strict: bool = False) -> None:
+def check_result(result: Run | Result, strict: bool = False) -> None:
     """Warn about singular poses and violated limits of a completed run.
 
     Args:
-        result: A :class:`hydromanip.studies.pipeline.Result`.
+        result: A :class:`hydromanip.studies.stream.Run` or a whole
+            :class:`hydromanip.studies.pipeline.Result`.
         strict: Raise FeasibilityError for violated limits instead of warning.
 
     Raises:
         FeasibilityError: In strict mode, if a joint limit, stroke or pressure bound is violated.
     """
+    result = result if isinstance(result, Run) else run_of(result)
     message = singular_message(result)
     if message:
         warnings.warn(message, SingularityWarning, stacklevel=2)

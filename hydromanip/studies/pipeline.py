@@ -4,13 +4,14 @@ measures, gathered in one frozen :class:`Result`."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from hydromanip.model.arm import Arm
 from hydromanip.physics._fast import actuator_forces, rod_velocities, singular_values_and_det
-from hydromanip.physics.drives import Hydraulics, bernoulli_ratio, drive_of
+from hydromanip.physics.drives import Drive, Hydraulics, TaskPeaks, bernoulli_ratio, drive_of
 from hydromanip.physics.dynamics import joint_torques
 from hydromanip.physics.feasibility import feasibility
 from hydromanip.physics.joint_motion import JointLog, LogTiming, log_motion
@@ -71,6 +72,12 @@ class Result:
     feasibility: dict
     power_pressure: str
     measured: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def take(self, rows: np.ndarray | slice) -> Result:
+        """The samples ``rows`` (indices or a slice) of this run as a run of their own: every
+        per-sample array indexed, the rest (arm, path, feasibility report, per-actuator
+        constants) kept; the pin positions evaluated for those samples when asked for."""
+        return _rebuild([self], lambda parts: parts[0][rows])
 
     @property
     def circle(self) -> Path | LogTiming:
@@ -133,6 +140,72 @@ class Result:
         return cols
 
 
+#: The fields of :class:`hydromanip.physics.drives.Hydraulics` with one row per sample (the
+#: others are per-actuator constants or notes).
+_HYD_PER_SAMPLE = (
+    "direction", "pA", "pB", "Q", "P_mech", "P_hyd", "P_pump", "pressure_ok", "P_supply",
+    "p_supply", "power_gain", "F_friction", "P_electric", "P_electric_actuators",
+)  # fmt: skip
+
+
+def concatenate(parts: list[Result]) -> Result:
+    """The runs ``parts`` (consecutive chunks of one run) as one run: every per-sample array
+    joined, the rest taken from the first part."""
+    return _rebuild(parts, np.concatenate)
+
+
+def _rebuild(parts: list[Result], f: Callable[[list[np.ndarray]], np.ndarray]) -> Result:
+    """The first of ``parts`` with each per-sample array replaced by ``f`` of that array of
+    every part (its rows, or their concatenation)."""
+    first = parts[0]
+
+    def each(owner: Callable[[Result], Any], name: str) -> Any:
+        """``f`` of attribute (or key) ``name`` of ``owner(part)`` over the parts."""
+        arrays = [_get(owner(r), name) for r in parts]
+        return None if arrays[0] is None else f(arrays)
+
+    def all_of(owner: Callable[[Result], Any], names) -> dict[str, Any]:
+        return {name: each(owner, name) for name in names}
+
+    tr, hyd = first.traj, first.hyd
+    q = each(lambda r: r.traj, "q")
+    kin = KinematicsBatch(
+        **all_of(lambda r: r.kin, ("x", "J", "L", "D")),
+        pins=lambda: evaluate(first.arm, q, tr.task.rows).pins(),
+    )
+    traj_fields = ("t", "q", "dq", "ddq", "x_ref", "dx_ref", "damped")
+    return replace(
+        first,
+        traj=replace(tr, **all_of(lambda r: r.traj, traj_fields)),
+        kin=kin,
+        hyd=replace(
+            hyd,
+            **all_of(lambda r: r.hyd, _HYD_PER_SAMPLE),
+            losses=all_of(lambda r: r.hyd.losses, hyd.losses),
+        ),
+        **all_of(lambda r: r, _PER_SAMPLE),
+        measures={p: _measures_of(all_of, p, m) for p, m in first.measures.items()},
+        measured=all_of(lambda r: r.measured, first.measured),
+    )
+
+
+def _measures_of(all_of: Callable, prefix: str, m: EllipsoidMeasures) -> EllipsoidMeasures:
+    """The measures ``prefix`` rebuilt by ``all_of`` (see :func:`_rebuild`)."""
+
+    def owner(r: Result) -> EllipsoidMeasures:
+        return r.measures[prefix]
+
+    return EllipsoidMeasures(**all_of(owner, [f.name for f in fields(m)]))
+
+
+def _get(owner: Any, name: str) -> Any:
+    return owner[name] if isinstance(owner, dict) else getattr(owner, name)
+
+
+#: The fields of :class:`Result` with one row per sample (besides those of its parts).
+_PER_SAMPLE = ("tau", "F", "v", "K_L", "K", "det_J", "det_KL", "feasible")
+
+
 def _measures(M: np.ndarray, kinds: tuple[str, ...]) -> tuple:
     """The measures of each of ``kinds`` from one evaluation of the singular values of M, and
     det M (square M), else sqrt(det M M^T)."""
@@ -143,28 +216,62 @@ def _measures(M: np.ndarray, kinds: tuple[str, ...]) -> tuple:
     return *(measures_from_singular_values(s, kind, rtol) for kind in kinds), det
 
 
-def analyse_trajectory(
-    arm: Arm,
-    path: Path | LogTiming,
-    traj: JointTrajectory,
-    power_pressure_variant: str = "supply",
-    measured: dict[str, np.ndarray] | None = None,
-) -> Result:
-    """Kinematics, dynamics, hydraulics and measures of a given joint trajectory.
+class Mechanics(NamedTuple):
+    """The arm's side of a joint trajectory, before the drive.
 
-    The arm's backend evaluates the kinematics and the dynamics (see
-    :class:`hydromanip.model.arm.Arm`); the stages run one after the other, the batch RNEA on
-    all cores from PARALLEL_FROM samples on.
+    Attributes:
+        kin: Kinematics at each sample (the task's rows of J, weighted).
+        tau: Joint torques [N m], (N, nv).
+        F: Actuator forces [N], (N, n).
+        v: Rod velocities [m/s], (N, n).
     """
+
+    kin: KinematicsBatch
+    tau: np.ndarray
+    F: np.ndarray
+    v: np.ndarray
+
+
+def mechanics(arm: Arm, traj: JointTrajectory) -> Mechanics:
+    """Kinematics (the task's Jacobian rows, weighted), joint torques (inverse dynamics),
+    actuator forces and rod velocities of ``traj`` (docs/physics.md §5-§6)."""
     q, dq, ddq = traj.q, traj.dq, traj.ddq
     kin = evaluate(arm, q, traj.task.rows)
     weights = traj.task.weights
     if not np.all(weights == 1.0):
         kin = replace(kin, J=kin.J * weights[:, None])
     tau = joint_torques(arm, q, dq, ddq)
-    F = actuator_forces(kin.D, tau)
-    v = rod_velocities(kin.D, dq)
-    drive = drive_of(arm)
+    return Mechanics(kin, tau, actuator_forces(kin.D, tau), rod_velocities(kin.D, dq))
+
+
+def task_peaks(arm: Arm, traj: JointTrajectory, drive: Drive | None = None) -> TaskPeaks | None:
+    """What ``drive`` (default the arm's) sizes from the task, over the samples of ``traj``
+    (:meth:`hydromanip.physics.drives.Drive.task_peaks`); None if it sizes nothing."""
+    drive = drive or drive_of(arm)
+    m = mechanics(arm, traj)
+    jv = arm.joint_v
+    return drive.task_peaks(arm, m.F, m.v, m.tau[:, jv], traj.dq[:, jv])
+
+
+def analyse_trajectory(
+    arm: Arm,
+    path: Path | LogTiming,
+    traj: JointTrajectory,
+    power_pressure_variant: str = "supply",
+    measured: dict[str, np.ndarray] | None = None,
+    drive: Drive | None = None,
+) -> Result:
+    """Kinematics, dynamics, hydraulics and measures of a given joint trajectory.
+
+    The arm's backend evaluates the kinematics and the dynamics (see
+    :class:`hydromanip.model.arm.Arm`); the stages run one after the other, the batch RNEA on
+    all cores from PARALLEL_FROM samples on. ``drive``: the drive model (default the arm's,
+    :func:`hydromanip.physics.drives.drive_of`; a chunk of a long run passes the drive sized
+    for the whole run, :meth:`~hydromanip.physics.drives.Drive.for_task`).
+    """
+    q, dq = traj.q, traj.dq
+    kin, tau, F, v = mechanics(arm, traj)
+    drive = drive or drive_of(arm)
     hyd = drive.state(arm, F, v, tau=tau[:, arm.joint_v], dq=dq[:, arm.joint_v])
     P_p = drive.power_pressure(hyd, power_pressure_variant)
     K_L, K = drive.power_maps(drive.rate_map(arm, kin.D), hyd, P_p, v)

@@ -11,44 +11,55 @@ from hydromanip._json import json_safe
 from hydromanip.physics.drives import LOSS_KINDS
 from hydromanip.physics.feasibility import stroke_joint_ranges
 from hydromanip.physics.joint_motion import LogTiming
-from hydromanip.physics.measures import ELLIPSOIDS, MEASURES
+from hydromanip.physics.measures import ELLIPSOIDS, MEASURE_NAMES
+from hydromanip.physics.paths import Path
 from hydromanip.studies.correlation import analyse, format_table
 from hydromanip.studies.measured import pressure_comparison
 from hydromanip.studies.pipeline import Result
+from hydromanip.studies.stream import Run, Sum, run_of
+
+
+def _energy(s: Sum, path: Path | LogTiming, per: bool, samples: int) -> np.ndarray:
+    """Energy [J] of a power series of sum ``s`` over ``samples`` samples along ``path``:
+    ``per`` a lap, the sum of power x dt over its whole laps divided by their number (exact
+    for periodic signals); else over the whole run, over whole laps of a periodic path that
+    sum, else the trapezoidal rule from the first sample to the last (error O(dt^2); 0 for a
+    single sample)."""
+    if per:
+        return s.total / path.rate / path.laps
+    return s.total / path.rate if path.periodic else s.trapezoid(path.rate, samples)
+
+
+def _plain(v: np.ndarray) -> float | list[float]:
+    return v.tolist() if np.ndim(v) else float(v)
 
 
 def per_lap(power: np.ndarray, result: Result) -> float:
-    """Energy per lap [J] of ``power`` [W] sampled along ``result``'s periodic path: the sum of
-    power x dt over its whole laps divided by their number (exact for periodic signals)."""
-    return float(power.sum() / result.path.rate / result.path.laps)
+    """Energy per lap [J] of ``power`` [W] (N,) sampled along ``result``'s periodic path
+    (:func:`_energy`)."""
+    return float(_energy(Sum.of(power), result.path, True, len(power)))
 
 
 def total(power: np.ndarray, result: Result) -> float:
-    """Energy [J] of ``power`` [W] over the whole run: over whole laps of a periodic path the
-    sum of power x dt (as :func:`per_lap`), else the trapezoidal rule from the first sample to
-    the last (error O(dt^2))."""
-    if result.path.periodic:
-        return float(power.sum() / result.path.rate)
-    return float(np.trapezoid(power, dx=1.0 / result.path.rate)) if len(power) > 1 else 0.0
+    """Energy [J] of ``power`` [W] (N,) over the whole run of ``result`` (:func:`_energy`;
+    0 for a single sample of an open path)."""
+    return float(_energy(Sum.of(power), result.path, False, len(power)))
 
 
-def _energies(result: Result, cols: dict, of) -> dict:
-    """The energies of a run by ``of(power, result)``: mechanical (and its absolute value),
-    hydraulic, pump, valve loss, pump per actuator [J]."""
-    hyd = result.hyd
+def _energies(run: Run, per: bool) -> dict:
+    """The energies of a run [J], per lap or in all: mechanical (and its absolute value),
+    hydraulic, pump, valve loss, pump per actuator, supply, the losses, electric."""
+    e = {k: _plain(_energy(s, run.path, per, run.samples)) for k, s in run.sums.items()}
+    # the drive's source (docs/physics.md §14): supply = mechanical + losses; at the
+    # electrical supply (docs/physics.md §14.1): electric = mechanical + losses
+    keys = ("mechanical", "mechanical_absolute", "hydraulic", "pump", "valve_loss")
     return {
-        "mechanical": of(cols["P_mech"], result),
-        "mechanical_absolute": of(np.abs(hyd.P_mech).sum(axis=1), result),
-        "hydraulic": of(cols["P_hyd"], result),
-        "pump": of(cols["P_pump"], result),
-        "valve_loss": of(hyd.valve_loss, result),
-        "pump_per_actuator": [of(p, result) for p in hyd.P_pump.T],
-        # the drive's source (docs/physics.md §14): supply = mechanical + losses
-        "supply": of(cols["P_supply"], result),
-        "supply_per_actuator": [of(p, result) for p in hyd.P_supply.T],
-        "losses": {k: of(cols[f"P_loss_{k}"], result) for k in LOSS_KINDS},
-        # at the electrical supply (docs/physics.md §14.1): electric = mechanical + losses
-        "electric": of(cols["P_electric"], result),
+        **{k: e[k] for k in keys},
+        "pump_per_actuator": e["pump_per_actuator"],
+        "supply": e["supply"],
+        "supply_per_actuator": e["supply_per_actuator"],
+        "losses": {k: e[f"loss_{k}"] for k in LOSS_KINDS},
+        "electric": e["electric"],
     }
 
 
@@ -62,17 +73,16 @@ def _scaled(energies, factor: float):
     return None if energies is None else energies * factor
 
 
-def _path_extras(result: Result, cols: dict) -> dict:
+def _path_extras(run: Run) -> dict:
     """What a run that is not a periodic path adds: its length, energies per metre of it;
     a joint log's sampling and measured pressures (:mod:`hydromanip.studies.measured`)."""
     out: dict = {}
-    if not result.path.periodic:
-        length = float(np.linalg.norm(np.diff(result.kin.x, axis=0), axis=1).sum())
-        out["path_length_m"] = length
-        if length > 0:
-            out["energy_per_metre_J_per_m"] = _scaled(_energies(result, cols, total), 1 / length)
-    if isinstance(result.path, LogTiming):
-        p = result.path
+    if not run.path.periodic:
+        out["path_length_m"] = run.path_length
+        if run.path_length > 0:
+            out["energy_per_metre_J_per_m"] = _scaled(_energies(run, False), 1 / run.path_length)
+    if isinstance(run.path, LogTiming):
+        p = run.path
         out["joint_log"] = {
             "source": p.source,
             "log_rate_Hz": p.log_rate,
@@ -85,31 +95,30 @@ def _path_extras(result: Result, cols: dict) -> dict:
                 f"({p.window / p.rate:.4g} s), polynomial fits at the ends"
             ),
         }
-        if result.measured:
-            out["measured_pressures"] = pressure_comparison(result)
+        if run.measured_columns:
+            out["measured_pressures"] = pressure_comparison(run)
     return out
 
 
-def stroke_joint_ranges_deg(result: Result) -> list[dict]:
+def stroke_joint_ranges_deg(run: Run) -> list[dict]:
     """Per actuator: the joint limits and the intervals its stroke allows [deg]
     (:class:`hydromanip.physics.feasibility.StrokeRange`), and whether the path stays inside.
 
     ``path_inside`` is the stroke feasibility of that actuator along the path: every sample's
-    joint value lies in the intervals; for a cylinder whose length depends on other joints too
-    (``spans``), every sample's length lies in the stroke (the intervals hold those joints at
-    the run's mean configuration). ``stroke_allows`` is None where the joint has no limits and
-    does not turn.
+    length lies in the stroke (its margins, :func:`hydromanip.physics.feasibility.feasibility`;
+    for a cylinder whose length depends on its joint alone, the same as every sample's joint
+    value lying in the intervals). The intervals of a cylinder whose length depends on other
+    joints too (``spans``) hold those joints at the run's mean configuration; a rotary
+    actuator is inside wherever it is within its joint's limits. ``stroke_allows`` is None
+    where the joint has no limits and does not turn.
     """
-    arm, q = result.arm, result.traj.q
-    strokes = result.feasibility["strokes"]
+    arm = run.arm
+    report = run.feasibility
     out = []
-    for i, row in enumerate(stroke_joint_ranges(arm, q.mean(axis=0))):
-        jq = arm.model.joints[arm.model.getJointId(row.joint)].idx_q
-        if arm.is_cylinder[i] and (row.spans or row.intervals is None):
-            margins = (strokes["margin_lower"][row.joint], strokes["margin_upper"][row.joint])
-            inside = min(margins) >= 0
-        else:
-            inside = bool(row.contains(q[:, jq]).all())
+    for i, row in enumerate(stroke_joint_ranges(arm, run.q_mean)):
+        part = report["strokes"] if arm.is_cylinder[i] else report["joint_limits"]
+        margins = (part["margin_lower"].get(row.joint), part["margin_upper"].get(row.joint))
+        inside = all(m is None or not m < 0 for m in margins)
         allows = None if row.intervals is None else np.degrees(row.intervals).tolist()
         out.append(
             {
@@ -149,46 +158,36 @@ def _stroke_line(row: dict) -> str:
     )
 
 
-def summarise(result: Result, config: dict) -> dict:
-    """A JSON-serialisable summary of ``result`` (docs/physics.md §12; energies §7.2).
+def summarise(run: Run | Result, config: dict) -> dict:
+    """A JSON-serialisable summary of a run (a :class:`~hydromanip.studies.stream.Run`, or a
+    whole :class:`Result`; docs/physics.md §12; energies §7.2).
 
     Non-finite numbers (the limits and margins of an unlimited joint) are written as null.
     """
-    cols = result.columns()
-    hyd = result.hyd
-    err = np.linalg.norm(result.kin.x - result.traj.x_ref, axis=1)
-    measures = {f"{p}_{m}": cols[f"{p}_{m}"] for p in ELLIPSOIDS for m in MEASURES} | {
-        "det_J": cols["det_J"],
-        "det_KL": cols["det_KL"],
-    }
-    analysis = analyse(measures, cols["P_supply"], result.path.rate)
-    singular = {p: int(result.measures[p].singular.sum()) for p in ELLIPSOIDS}
-    periodic = result.path.periodic
+    run = run if isinstance(run, Run) else run_of(run)
+    ranked = run.ranked
+    measures = {name: ranked[name] for name in (*MEASURE_NAMES, "det_J", "det_KL")}
+    analysis = analyse(measures, ranked["P_supply"], run.path.rate)
+    periodic = run.path.periodic
+    peaks = {k: _plain(v) for k, v in run.peaks.items()}
     return json_safe(
         {
             "config": config,
-            "samples": len(result.traj.t),
-            **({"energy_per_lap_J": _energies(result, cols, per_lap)} if periodic else {}),
-            "energy_total_J": _energies(result, cols, total),
-            **_path_extras(result, cols),
-            "peak_power_W": {
-                "mechanical": float(np.abs(cols["P_mech"]).max()),
-                "hydraulic": float(cols["P_hyd"].max()),
-                "pump": float(cols["P_pump"].max()),
-                "pump_per_actuator": hyd.P_pump.max(axis=0).tolist(),
-                "supply": float(cols["P_supply"].max()),
-                "electric": float(cols["P_electric"].max()),
-            },
-            "drive": result.arm.circuit.kind,
-            "ideal": result.arm.circuit.ideal,
-            "sized": list(hyd.sized),
-            "max_tracking_error_m": float(err.max()),
-            "max_bernoulli_ratio": float(result.kb_ratio.max()),
-            "feasibility": result.feasibility,
-            "stroke_joint_ranges_deg": stroke_joint_ranges_deg(result),
-            "singular_samples": singular,
+            "samples": run.samples,
+            **({"energy_per_lap_J": _energies(run, True)} if periodic else {}),
+            "energy_total_J": _energies(run, False),
+            **_path_extras(run),
+            "peak_power_W": peaks,
+            "drive": run.arm.circuit.kind,
+            "ideal": run.arm.circuit.ideal,
+            "sized": list(run.sized),
+            "max_tracking_error_m": run.max_tracking_error,
+            "max_bernoulli_ratio": run.max_bernoulli_ratio,
+            "feasibility": run.feasibility,
+            "stroke_joint_ranges_deg": stroke_joint_ranges_deg(run),
+            "singular_samples": {p: run.singular[p][0] for p in ELLIPSOIDS},
             "analysis": analysis,
-            **_rotary_mpe_note(result, cols),
+            **_rotary_mpe_note(run),
         }
     )
 
@@ -203,14 +202,16 @@ ROTARY_MPE_NOTE = (
 )
 
 
-def _rotary_mpe_note(result: Result, cols: dict) -> dict:
+def _rotary_mpe_note(run: Run) -> dict:
     """{"mpe_note": ROTARY_MPE_NOTE} when every actuator is rotary and every MPE measure is
     constant along the path (to the last bit but one), else {}."""
-    if result.arm.is_cylinder.any():
+    if run.arm.is_cylinder.any():
         return {}
-    mpe = [np.asarray(v, float) for k, v in cols.items() if k.startswith("mpe_")]
-    constant = all(np.ptp(v) <= 2 * np.finfo(float).eps * np.abs(v).max() for v in mpe)
-    return {"mpe_note": ROTARY_MPE_NOTE} if constant else {}
+    for name in MEASURE_NAMES:
+        v = run.ranked[name] if name.startswith("mpe_") else None
+        if v is not None and not np.ptp(v) <= 2 * np.finfo(float).eps * np.abs(v).max():
+            return {}
+    return {"mpe_note": ROTARY_MPE_NOTE}
 
 
 def _g(value: float | None, spec: str = ".4g") -> str:

@@ -1,0 +1,140 @@
+"""A run analysed in chunks (issue 24, docs/physics.md §12.1): the summary of any chunking
+equals that of the whole run at once, a drive sized from its task is sized from the whole run,
+the spilled columns are the columns, and the shown samples are every k-th sample with the
+feasibility of each k."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hydromanip.model.arm import build_arm
+from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
+from hydromanip.model.actuators import load_actuators
+from hydromanip.physics.drives import with_drive
+from hydromanip.physics.trajectory import Circle, track
+from hydromanip.studies.pipeline import analyse_trajectory, concatenate
+from hydromanip.studies.stream import (
+    RANKED,
+    SHOWN_SAMPLES,
+    analyse_chunks,
+    chunk_size,
+    run_of,
+    trajectory_chunks,
+)
+from hydromanip.studies.summary import summarise
+
+#: A chunked run's sums differ from the whole run's in their order only: each of up to ~10^4
+#: terms is rounded once more per chunk boundary, so 1e-12 of the largest term bounds the
+#: difference with a margin of ~10^2 on any CPU. Extremes, counts and margins are exact.
+RTOL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+
+
+def _close(a, b, path=""):
+    """Every number of two summaries equal to RTOL (relative to its magnitude, or absolute
+    for numbers below 1e-9 of the run's scale), the rest identical."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert math.isclose(a, b, rel_tol=RTOL, abs_tol=1e-9), (path, a, b)
+    else:
+        assert a == b, (path, a, b)
+
+
+def _whole_and_chunked(arm, circle, chunk):
+    traj = track(arm, circle)
+    whole = run_of(analyse_trajectory(arm, circle, traj))
+    chunked = analyse_chunks(
+        arm, circle, len(traj.t), lambda size: trajectory_chunks(traj, size), chunk=chunk
+    )
+    return whole, chunked
+
+
+@pytest.mark.parametrize("chunk", [999, 1000, 1777, 4000])
+def test_any_chunking_gives_the_summary_of_the_whole_run(arm, chunk):
+    circle = Circle(laps=1, rate=1000.0)  # 4000 samples
+    whole, chunked = _whole_and_chunked(arm, circle, chunk)
+    _close(summarise(whole, {}), summarise(chunked, {}))
+
+
+@pytest.mark.parametrize("kind", ["fixed_pump", "electric"])
+def test_a_drive_sized_from_its_task_is_sized_from_the_whole_run(arm, kind):
+    """The fixed pump's flow is the whole run's peak demand and the electric drive's motors
+    come from its RMS torques: the chunked summary (its 'sized' lines included) is the whole
+    run's, though the chunks alone would size differently."""
+    driven = with_drive(arm, kind)
+    circle = Circle(laps=1, rate=1000.0)
+    whole, chunked = _whole_and_chunked(driven, circle, 1000)
+    a, b = summarise(whole, {}), summarise(chunked, {})
+    assert a["sized"] and len(a["sized"]) == len(b["sized"])
+    for line_a, line_b in zip(a["sized"], b["sized"], strict=True):
+        assert line_a == line_b  # printed to 4-6 digits: the roundings agree
+    _close(a, b)
+
+
+def test_spilled_ranked_columns_are_the_columns_of_the_run(arm, tmp_path):
+    circle = Circle(laps=1, rate=1000.0)
+    traj = track(arm, circle)
+    result = analyse_trajectory(arm, circle, traj)
+    run = analyse_chunks(
+        arm,
+        circle,
+        len(traj.t),
+        lambda size: trajectory_chunks(traj, size),
+        spill=tmp_path,
+        chunk=1500,
+    )
+    cols = result.columns()
+    assert sorted(run.ranked) == sorted(RANKED)
+    for name in RANKED:
+        np.testing.assert_array_equal(run.ranked[name], cols[name])  # per sample: exact
+
+
+def test_shown_samples_are_every_kth_sample_with_the_worst_feasibility(arm):
+    circle = Circle(laps=11, rate=500.0)  # 22000 samples: k = 2
+    traj = track(arm, circle)
+    result = analyse_trajectory(arm, circle, traj)
+    n = len(traj.t)
+    k = -(-n // SHOWN_SAMPLES)
+    assert k == 2
+    run = analyse_chunks(arm, circle, n, lambda size: trajectory_chunks(traj, size), chunk=3001)
+    shown = run.shown.columns()
+    full = result.columns()
+    for name in ("t", "q1", "pA2", "mpe_isotropy", "P_supply"):
+        np.testing.assert_array_equal(shown[name], full[name][::k])
+    worst = np.minimum.reduceat(full["feasible"], np.arange(0, n, k))
+    np.testing.assert_array_equal(shown["feasible"], worst)
+
+
+def test_chunk_size_is_a_multiple_of_the_shown_stride():
+    for samples in (1, 19_999, 20_001, 10**6, 10**7 + 3):
+        k = -(-samples // SHOWN_SAMPLES)
+        size = chunk_size(samples)
+        assert size % k == 0 and size >= k
+
+
+def test_concatenated_parts_of_a_result_are_the_result(arm):
+    circle = Circle(laps=1, rate=250.0)
+    result = analyse_trajectory(arm, circle, track(arm, circle))
+    n = len(result.traj.t)
+    parts = [result.take(slice(a, min(n, a + 300))) for a in range(0, n, 300)]
+    joined = concatenate(parts)
+    a, b = result.columns(), joined.columns()
+    assert a.keys() == b.keys()
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name])
+    np.testing.assert_array_equal(joined.kin.base, result.kin.base)
+    np.testing.assert_array_equal(joined.K_L, result.K_L)
