@@ -721,13 +721,8 @@ def _singular_run(path):
     """A stand-in of a run along ``path`` whose Jacobian is singular at its third sample."""
     from types import SimpleNamespace
 
-    singular = np.zeros(5, dtype=bool)
-    singular[2] = True
-    measures = {
-        "mve": SimpleNamespace(singular=singular),
-        "mpe": SimpleNamespace(singular=np.zeros(5, dtype=bool)),
-    }
-    return SimpleNamespace(path=path, traj=SimpleNamespace(t=np.arange(5) * 0.1), measures=measures)
+    # as a Run keeps it (hydromanip.studies.stream): per prefix, (count, time of the first)
+    return SimpleNamespace(path=path, samples=5, singular={"mve": (1, 0.2), "mpe": (0, None)})
 
 
 def test_the_singular_pose_warning_names_what_the_run_followed():

@@ -10,9 +10,9 @@ import math
 import numpy as np
 import pytest
 
+from hydromanip.model.actuators import load_actuators
 from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
-from hydromanip.model.actuators import load_actuators
 from hydromanip.physics.drives import with_drive
 from hydromanip.physics.trajectory import Circle, track
 from hydromanip.studies.pipeline import analyse_trajectory, concatenate

@@ -4,18 +4,14 @@
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hydromanip.errors import FeasibilityError, FeasibilityWarning, SingularityWarning
 from hydromanip.physics.joint_motion import LogTiming
 from hydromanip.physics.paths import Circle
+from hydromanip.studies.pipeline import Result
 from hydromanip.studies.stream import Run, run_of
-
-if TYPE_CHECKING:
-    from hydromanip.studies.pipeline import Result
-
 
 #: Report key -> (label, unit, factor from SI).
 _LIMITS = {
@@ -37,7 +33,7 @@ def _task(run: Run) -> tuple[str, str]:
 def singular_message(run: Run | Result) -> str | None:
     """The warning for singular samples of the Jacobian (MVE/MFE) or of the power map K_L
     (a zero moment arm), or None if there are none."""
-    run = run if isinstance(run, Run) else run_of(run)
+    run = run_of(run) if isinstance(run, Result) else run
     parts = []
     for prefix, what in (("mve", "the Jacobian J"), ("mpe", "the power map K_L")):
         count, first = run.singular[prefix]
@@ -58,7 +54,7 @@ def feasibility_message(run: Run | Result, strict: bool = False) -> str | None:
     """What is violated along the path (or joint log), where first and by how much, and what
     that means for the files: flagged rows, or with ``strict`` nothing written; None if nothing
     is violated."""
-    run = run if isinstance(run, Run) else run_of(run)
+    run = run_of(run) if isinstance(run, Result) else run
     report = run.feasibility
     if report["feasible"]:
         return None
@@ -100,7 +96,7 @@ def check_result(result: Run | Result, strict: bool = False) -> None:
     Raises:
         FeasibilityError: In strict mode, if a joint limit, stroke or pressure bound is violated.
     """
-    result = result if isinstance(result, Run) else run_of(result)
+    result = run_of(result) if isinstance(result, Result) else result
     message = singular_message(result)
     if message:
         warnings.warn(message, SingularityWarning, stacklevel=2)

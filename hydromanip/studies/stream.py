@@ -329,10 +329,11 @@ def _every(result: Result, k: int) -> Result:
     return replace(part, feasible=np.minimum.reduceat(result.feasible, rows))
 
 
-def chunk_size(samples: int, size: int = CHUNK_SAMPLES) -> int:
-    """The samples per chunk of a run of ``samples``: at most about ``size``, a multiple of
-    the figures' stride k = ceil(samples / SHOWN_SAMPLES), so that every chunk starts at a
-    shown sample."""
+def chunk_size(samples: int, size: int | None = None) -> int:
+    """The samples per chunk of a run of ``samples``: at most about ``size`` (default
+    :data:`CHUNK_SAMPLES`), a multiple of the figures' stride k = ceil(samples /
+    SHOWN_SAMPLES), so that every chunk starts at a shown sample."""
+    size = CHUNK_SAMPLES if size is None else size
     k = max(1, -(-samples // SHOWN_SAMPLES))
     return k * max(1, size // k)
 
@@ -366,7 +367,7 @@ def analyse_chunks(
     sink: Callable[[dict[str, np.ndarray]], None] | None = None,
     spill: FilePath | None = None,
     progress: Callable[[float], None] | None = None,
-    chunk: int = CHUNK_SAMPLES,
+    chunk: int | None = None,
 ) -> Run:
     """Analyse a run of ``samples`` samples chunk by chunk (module docstring).
 
@@ -380,7 +381,8 @@ def analyse_chunks(
         sink: Called with each chunk's timeseries columns (:meth:`Result.columns`), in order.
         spill: A directory for the ranked columns (None: kept in memory).
         progress: Told the fraction of the samples done, in [0, 1].
-        chunk: About how many samples a chunk holds (:func:`chunk_size`).
+        chunk: About how many samples a chunk holds (:func:`chunk_size`; default
+            :data:`CHUNK_SAMPLES`).
     """
     size = chunk_size(samples, chunk)
     drive = drive_of(arm)
