@@ -4,8 +4,10 @@ waypoints (--path) or a joint log (--joint-trajectory)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 from hydromanip.cli.common import (
     DEFAULT_OUT,
@@ -28,7 +30,11 @@ from hydromanip.cli.view import check_viewer_options, scene, show
 
 if TYPE_CHECKING:
     from hydromanip._progress import StagedBar
+    from hydromanip.model.arm import Arm
+    from hydromanip.physics.joint_motion import LogTiming
+    from hydromanip.physics.paths import Path as TaskPath
     from hydromanip.studies.pipeline import Result
+    from hydromanip.studies.stream import Chunk
     from hydromanip.viz.scene import Scene
 
 #: The columns that may hold inf (the measures and determinants at a singular pose); NaN is
@@ -94,41 +100,104 @@ def _stages(args: argparse.Namespace):
     ]
 
 
-def analyse(args: argparse.Namespace, bar: StagedBar | None = None) -> tuple[Result, dict]:
-    """The ``run`` analysis of the options: (result, config), the result and the run's
-    configuration as its summary records it (:func:`hydromanip.studies.summary.summarise`
-    makes the summary of the two); ``bar``: a progress bar of :func:`_stages` (or None)."""
+class Motion(NamedTuple):
+    """The joint motion of a run, before the physics: what :func:`analyse_chunks` reads.
+
+    Attributes:
+        arm: The arm.
+        config: The run's configuration as its summary records it.
+        path: The path, or a joint log's timing.
+        samples: Its samples.
+        chunks: ``chunks(size)``: its consecutive chunks of ``size`` samples.
+    """
+
+    arm: Arm
+    config: dict
+    path: TaskPath | LogTiming
+    samples: int
+    chunks: Callable[[int], Iterable[Chunk]]
+
+
+def motion(args: argparse.Namespace, bar: StagedBar | None = None) -> Motion:
+    """The joint motion of the options: the arm loaded, the work budgeted, a circle placed and
+    a path tracked (the analysis stage's first half), or a joint log's motion in chunks;
+    ``bar``: a progress bar of :func:`_stages` (or None)."""
     _start(bar, "robot")
     arm, config = load_arm(args)
-    from hydromanip.physics.trajectory import Task
-    from hydromanip.studies.checks import check_result
-    from hydromanip.studies.pipeline import analyse_circle
+    from hydromanip.physics.joint_motion import JointLog
+    from hydromanip.physics.trajectory import Task, track
+    from hydromanip.studies.budget import OWN_PATH_SIZES, run_budget
 
     task = Task(args.task_axes, args.length_scale)
     own = path_from_args(args, arm)
-    if own is not None:
-        return _analyse_own(args, arm, config, task, own, bar)
-    circle, center_given, radius_given = circle_of_options(args, config)
-    from hydromanip.studies.budget import run_budget
-
-    samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
     trail = getattr(args, "trail", 0)  # reproduce reuses this analysis and draws no scene
-    run_budget(samples, len(arm.actuators), trail).check(memory_limit(args))
-    _start(bar, "placement")
-    circle, placement = place_from_options(arm, task, circle, center_given, radius_given)
-    if placement is not None and not args.quiet:
-        c = ", ".join(f"{v:.3f}" for v in circle.center)
-        _write(bar, f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
+    if isinstance(own, JointLog):
+        return _log_motion(args, arm, config, task, own)
+    path: TaskPath
+    source: dict
+    if own is not None:
+        path, source = own, {"path": own.source, "closed": own.periodic, "rate_Hz": own.rate}
+        run_budget(path.laps * float(path.samples_per_lap), arm.n, trail, OWN_PATH_SIZES).check(
+            memory_limit(args)
+        )
+    else:
+        circle, center_given, radius_given = circle_of_options(args, config)
+        samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
+        run_budget(samples, arm.n, trail).check(memory_limit(args))
+        _start(bar, "placement")
+        circle, placement = place_from_options(arm, task, circle, center_given, radius_given)
+        if placement is not None and not args.quiet:
+            c = ", ".join(f"{v:.3f}" for v in circle.center)
+            _write(bar, f"circle placed at ({c}) m, radius {circle.radius:.3f} m")
+        path, source = circle, {"circle": circle}
+        source["placement"] = placement.as_dict() if placement else None
     _start(bar, "analysis")
-    result = analyse_circle(arm, circle, args.power_pressure, task, _tracked(bar))
+    from hydromanip.studies.stream import trajectory_chunks
+
+    traj = track(arm, path, task, progress=_scaled(bar, 0.0, 0.5))
+    summary_config = run_config(args, arm, config, task, **source)
+    return Motion(arm, summary_config, path, len(traj.t), lambda n: trajectory_chunks(traj, n))
+
+
+def _log_motion(args, arm, config, task, log) -> Motion:
+    """The :class:`Motion` of a joint log, resampled at --rate if given, else as logged."""
+    from hydromanip.physics.joint_motion import log_motion_chunks
+    from hydromanip.studies.budget import OWN_PATH_SIZES, run_budget
+
+    rate = log_rate(args)
+    samples = len(log.t) if rate is None else (log.t[-1] - log.t[0]) * rate + 1
+    trail = getattr(args, "trail", 0)
+    run_budget(samples, arm.n, trail, OWN_PATH_SIZES).check(memory_limit(args))
+    lm = log_motion_chunks(arm, log, rate, task)
+    source = {"joint_trajectory": log.source, "joint_units": args.joint_units}
+    summary_config = run_config(args, arm, config, task, **source)
+
+    def chunks(size: int) -> Iterator[Chunk]:
+        return (lm.rows(a, min(a + size, lm.samples)) for a in range(0, lm.samples, size))
+
+    return Motion(arm, summary_config, lm.timing, lm.samples, chunks)
+
+
+def analyse(args: argparse.Namespace) -> tuple[Result, dict]:
+    """The whole analysed run of the options as one :class:`Result` (what ``reproduce`` reads
+    of the paper's circle), and its configuration."""
+    from hydromanip.studies.checks import check_result
+    from hydromanip.studies.pipeline import analyse_trajectory, concatenate
+
+    m = motion(args)
+    parts = [
+        analyse_trajectory(m.arm, m.path, traj, args.power_pressure, measured)
+        for traj, measured in m.chunks(m.samples)
+    ]
+    result = concatenate(parts)
     check_result(result, strict=args.strict)
-    placed = placement.as_dict() if placement else None
-    return result, run_config(args, arm, config, task, circle, placement=placed)
+    return result, m.config
 
 
-def _tracked(bar):
-    """The tracking's progress callback: the analysis stage of ``bar`` (None: no bar)."""
-    return None if bar is None else bar.advance_to
+def _scaled(bar, start: float, share: float):
+    """A progress callback filling ``share`` of the analysis stage of ``bar`` from ``start``
+    (None: no bar)."""
+    return None if bar is None else lambda f: bar.advance_to(start + share * f)
 
 
 def _start(bar, stage: str) -> None:
@@ -144,39 +213,49 @@ def _write(bar, line: str) -> None:
         bar.write(line)
 
 
-def _analyse_own(args, arm, config, task, own, bar=None):
-    """(result, config) of a waypoint path or a joint log (README "Your own paths and logs")."""
-    from hydromanip.physics.joint_motion import JointLog
-    from hydromanip.studies.budget import OWN_PATH_SIZES, run_budget
-    from hydromanip.studies.checks import check_result
-    from hydromanip.studies.pipeline import analyse_circle, analyse_joint_log
+class _FiniteColumns:
+    """The check of every chunk's columns before it is written (no NaN, inf only in the
+    measures; :func:`hydromanip.io.output.check_values`), with the rule for a column NaN at
+    every sample (a quantity the drive does not have) over the whole run: a column all NaN in
+    one chunk must be all NaN in every chunk."""
 
-    if isinstance(own, JointLog):  # resampled at --rate if given, else as logged
-        rate = log_rate(args)
-        samples = len(own.t) if rate is None else (own.t[-1] - own.t[0]) * rate + 1
-    else:
-        samples = own.laps * float(own.samples_per_lap)
-    trail = getattr(args, "trail", 0)
-    run_budget(samples, len(arm.actuators), trail, OWN_PATH_SIZES).check(memory_limit(args))
-    _start(bar, "analysis")
-    if isinstance(own, JointLog):
-        result = analyse_joint_log(arm, own, log_rate(args), args.power_pressure, task)
-        source = {"joint_trajectory": own.source, "joint_units": args.joint_units}
-    else:
-        result = analyse_circle(arm, own, args.power_pressure, task, _tracked(bar))
-        source = {"path": own.source, "closed": own.periodic, "rate_Hz": own.rate}
-    check_result(result, strict=args.strict)
-    return result, run_config(args, arm, config, task, **source)
+    def __init__(self):
+        self.nan: set[str] | None = None
+
+    def __call__(self, columns: dict) -> None:
+        import numpy as np
+
+        from hydromanip.errors import OutputError
+        from hydromanip.io.output import check_values
+
+        check_values(columns, None, INFINITE_COLUMNS)
+        nan = {k for k, v in columns.items() if np.isnan(v).all()}
+        self.nan = nan if self.nan is None else self.nan
+        if nan != self.nan:
+            name = sorted(nan ^ self.nan)[0]
+            raise OutputError(
+                f"the results are not finite: column {name} holds NaN over a part of the run; "
+                "an input far outside the model's range made the computation overflow; nothing "
+                "was written: check those inputs"
+            )
 
 
 def run(args: argparse.Namespace) -> int:
     """Analyse a circular end-effector path: cylinder forces, pressures and pump power, and the
     MVE/MFE/MPE measures, written to --out (timeseries.csv, summary.json, figures/,
-    ellipsoids.html); see README.md."""
+    ellipsoids.html); see README.md.
+
+    The analysis streams (:mod:`hydromanip.studies.stream`): each chunk's columns are checked
+    and handed to the timeseries writer as they are made, the ranked columns of a run of more
+    than one chunk are spilled beside --out, and the figures and the scene are made from the
+    run's shown samples."""
     from hydromanip._progress import StagedBar
-    from hydromanip.cli._process import figure_pool, in_background
+    from hydromanip.cli._process import figure_pool
     from hydromanip.io.output import check_values, check_writable, result_set, write_json
-    from hydromanip.io.timeseries import timeseries_name, write_timeseries
+    from hydromanip.io.timeseries import TimeseriesWriter, timeseries_name
+    from hydromanip.physics import joint_motion
+    from hydromanip.studies.checks import check_result
+    from hydromanip.studies.stream import analyse_chunks, chunk_size
     from hydromanip.studies.summary import format_summary, summarise
     from hydromanip.viz import plots
 
@@ -187,34 +266,46 @@ def run(args: argparse.Namespace) -> int:
     bar = StagedBar(_stages(args), "run", enabled=not args.quiet, delay=BAR_DELAY_S)
     # Started before the analysis: matplotlib loads in the figure processes meanwhile.
     with bar, figure_pool() as pool:
-        result, config = analyse(args, bar)
-        bar.start("files and figures")
-        columns = result.columns()
-        path = timeseries_name(args.format)
+        m = motion(args, bar)
+        _start(bar, "analysis")
+        check = _FiniteColumns()
         with (
             # all files or none: earlier results survive any failure
             result_set(out, "run", args.replace) as stage,
-            in_background(
-                lambda stop: write_timeseries(stage / path, columns, args.format, stop)
-            ) as timeseries,  # formatted on the core the summary leaves free
+            _spill(out, m.samples > chunk_size(m.samples)) as spill,
         ):
-            summary = summarise(result, config)
-            check_values(columns, summary, INFINITE_COLUMNS)  # before the commit, as the text is
+            with TimeseriesWriter(stage / timeseries_name(args.format), args.format) as writer:
+
+                def sink(columns: dict) -> None:
+                    check(columns)
+                    writer.write(columns)
+
+                start = (
+                    0.0 if isinstance(m.path, joint_motion.LogTiming) else 0.5
+                )  # a path was tracked
+                progress = _scaled(bar, start, 1.0 - start)
+                run_ = analyse_chunks(
+                    m.arm, m.path, m.samples, m.chunks, args.power_pressure, sink, spill, progress
+                )
+                check_result(run_, strict=args.strict)
+                bar.start("files and figures")
+                summary = summarise(run_, m.config)
+            check_values({}, summary)  # before the commit, as the text is
             text = format_summary(summary)
+            shown = run_.shown
+            columns = shown.columns()
             built: list[Scene] = []
 
             def write_the_rest() -> None:  # while the figure processes draw
                 write_json(stage / "summary.json", summary)
                 bar.update(1)
-                if result.measured:
+                if shown.measured:
                     from hydromanip.viz.log_plots import write_measured_pressures
 
-                    joints = [a.joint for a in result.arm.actuators]
-                    write_measured_pressures(stage / "figures", columns, result.measured, joints)
-                built.append(scene(args, stage, result))
-                bar.update(1)
-                timeseries.result()
-                bar.update(1)
+                    joints = [a.joint for a in shown.arm.actuators]
+                    write_measured_pressures(stage / "figures", columns, shown.measured, joints)
+                built.append(scene(args, stage, shown))
+                bar.update(2)
 
             try:
                 plots.write_figures(
@@ -232,3 +323,17 @@ def run(args: argparse.Namespace) -> int:
         print(text)
         print(f"results written to {out}/")
     return show(args, out, built[0])
+
+
+@contextlib.contextmanager
+def _spill(out: Path, needed: bool) -> Iterator[Path | None]:
+    """A temporary directory beside ``out`` for the ranked columns of a long run (removed on
+    exit), or None where they stay in memory."""
+    if not needed:
+        yield None
+        return
+    import tempfile
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f".{out.name}-ranked-", dir=out.parent) as tmp:
+        yield Path(tmp)
