@@ -119,9 +119,21 @@ def _part_lags(x: np.ndarray, m: int, f: np.ufunc, first: bool) -> np.ndarray:
 
 
 def _flat_parts(x: np.ndarray, m: int, first: bool) -> np.ndarray:
-    """:func:`_flat` of the part of each row in the pairs of each lag (see :func:`_part_lags`)."""
-    hi, lo = (_part_lags(x, m, f, first) for f in (np.maximum, np.minimum))
-    return hi - lo <= _FLAT_RTOL * np.maximum(np.abs(hi), np.abs(lo))
+    """:func:`_flat` of the part of each row in the pairs of each lag (see :func:`_part_lags`).
+
+    Every part holds x[:, m:w - m]: where that varies by more than the flat tolerance of the
+    whole row's max |x|, no part is flat (its range is no smaller, its max |x| no larger, and
+    rounding is monotone), and only the other rows are reduced lag by lag."""
+    w = x.shape[1]
+    flat = np.zeros((len(x), 2 * m + 1), dtype=bool)
+    rows = np.ones(len(x), dtype=bool)
+    if w > 2 * m:
+        shared = x[:, m : w - m]
+        rows = ~(np.ptp(shared, axis=1) > _FLAT_RTOL * np.max(np.abs(x), axis=1))
+    if rows.any():
+        hi, lo = (_part_lags(x[rows], m, f, first) for f in (np.maximum, np.minimum))
+        flat[rows] = hi - lo <= _FLAT_RTOL * np.maximum(np.abs(hi), np.abs(lo))
+    return flat
 
 
 def _fft_length(n: int) -> int:
@@ -150,7 +162,10 @@ class _Side(NamedTuple):
     norm: np.ndarray  # (R,): ||u||_2
 
     def take(self, rows: np.ndarray) -> _Side:
-        """The same quantities for ``rows`` of the batch."""
+        """The same quantities for ``rows`` of the batch (read-only views of one row where
+        ``rows`` repeat one: a block of columns against one power window)."""
+        if rows.size and (rows == rows[0]).all():
+            return _Side(*(np.broadcast_to(v[rows[0]], (rows.size, *v.shape[1:])) for v in self))
         return _Side(*(v[rows] for v in self))
 
 
@@ -413,9 +428,8 @@ def modal_share(x: object) -> tuple[float, float | None]:
     best, value = 0, None
     if xs.size:
         tol = _FLAT_RTOL * max(-float(xs[0]), float(xs[-1]))  # max |x|, of a sorted x
-        counts = _run_counts(xs, tol)
-        i = int(np.argmax(counts))
-        best, value = int(counts[i]), float(xs[i + counts[i] // 2])
+        best, i = _largest_run(xs, tol)
+        value = float(xs[i + best // 2])
     for v in (math.inf, -math.inf):
         if (c := int(np.count_nonzero(a == v))) > best:
             best, value = c, v
@@ -424,15 +438,20 @@ def modal_share(x: object) -> tuple[float, float | None]:
     return best / a.size, value
 
 
-def _run_counts(xs: np.ndarray, tol: float) -> np.ndarray:
-    """Per value of a sorted ``xs``, how many values from it onward are <= it + ``tol``.
+def _largest_run(xs: np.ndarray, tol: float) -> tuple[int, int]:
+    """(count, first index) of the largest run of a sorted ``xs``: the most values from one
+    onward that are <= it + ``tol`` (the first such value where several runs tie).
 
-    It is 1 wherever the next value exceeds it + tol; only the other values are searched."""
-    ends = xs + tol
-    counts = np.ones(xs.size, dtype=np.intp)
-    more = np.flatnonzero(xs[1:] <= ends[:-1])
-    counts[more] = np.searchsorted(xs, ends[more], side="right") - more
-    return counts
+    Within a run of equal values the count falls from its first, so only the first values of
+    the runs of equal values count; a first value's count is its run's length where the next
+    distinct value exceeds it + tol, and only the others are searched."""
+    first = np.flatnonzero(np.concatenate(([True], xs[1:] != xs[:-1])))
+    after = np.append(first[1:], xs.size)
+    counts = after - first
+    near = np.flatnonzero(xs[after[:-1]] <= xs[first[:-1]] + tol)
+    counts[near] = np.searchsorted(xs, xs[first[near]] + tol, side="right") - first[near]
+    k = int(np.argmax(counts))
+    return int(counts[k]), int(first[k])
 
 
 def _sign(rho: float | None) -> int:
