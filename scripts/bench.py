@@ -17,6 +17,7 @@ import dataclasses
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -259,16 +260,25 @@ def max_difference(fast, ref) -> float:
     return worst
 
 
+def _children_cpu() -> float:
+    """CPU time [s] (user + system) of this process's ended children and theirs."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def shell_timing(cmd: list[str], repeats: int) -> dict:
-    """Median wall time [s] of a command (imports and file writing included)."""
-    times = []
+    """Median wall time [s] of a command (imports and file writing included), and the median
+    CPU time [s] of its processes (the figure processes included): on a loaded machine the
+    CPU time is the steadier figure."""
+    times, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), _children_cpu()
         subprocess.run(
             cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
         times.append(time.perf_counter() - t)
-    return {"seconds": float(np.median(times)), "runs": times}
+        cpu.append(_children_cpu() - c)
+    return {"seconds": float(np.median(times)), "runs": times, "cpu_seconds": float(np.median(cpu))}
 
 
 def run_command(extra: list[str], repeats: int) -> dict:
@@ -290,18 +300,28 @@ def command_costs(repeats: int, quick: bool) -> dict:
     each extra sample end to end; the standalone page of the paper's arm and of ur5."""
     laps = 10 if quick else 50
     short, long = run_command([], repeats), run_command(["--laps", str(laps)], repeats)
-    per_sample = (long["seconds"] - short["seconds"]) / (long["samples"] - short["samples"])
+    extra = long["samples"] - short["samples"]
+    per_sample = (long["seconds"] - short["seconds"]) / extra
+    cpu_per_sample = (long["cpu_seconds"] - short["cpu_seconds"]) / extra
     ur5 = run_command(["--robot", "ur5"], 1)
-    print(f"run_circle.py --no-viewer (default circle): {short['seconds']:.2f} s wall")
+    print(
+        f"run_circle.py --no-viewer (default circle): {short['seconds']:.2f} s wall, "
+        f"{short['cpu_seconds']:.2f} s CPU"
+    )
     print(
         f"run_circle.py --no-viewer --laps {laps} ({long['samples']} samples): "
-        f"{long['seconds']:.2f} s wall, {1e6 * per_sample:.1f} us per extra sample end to end"
+        f"{long['seconds']:.2f} s wall, {1e6 * per_sample:.1f} us per extra sample end to end "
+        f"({long['cpu_seconds']:.2f} s CPU, {1e6 * cpu_per_sample:.1f} us of CPU per extra sample)"
     )
     print(
         f"standalone page: paper's arm {short['page_bytes'] / 1e6:.2f} MB, "
         f"ur5 {ur5['page_bytes'] / 1e6:.2f} MB"
     )
-    return short | {"long": long, "us_per_extra_sample": 1e6 * per_sample, "ur5": ur5}
+    costs = {
+        "us_per_extra_sample": 1e6 * per_sample,
+        "cpu_us_per_extra_sample": 1e6 * cpu_per_sample,
+    }
+    return short | {"long": long, **costs, "ur5": ur5}
 
 
 FRESH_SNIPPET = """
