@@ -280,16 +280,17 @@ def run(args: argparse.Namespace) -> int:
                     check(columns)
                     writer.write(columns)
 
-                start = (
-                    0.0 if isinstance(m.path, joint_motion.LogTiming) else 0.5
-                )  # a path was tracked
+                tracked = not isinstance(m.path, joint_motion.LogTiming)  # the first half
+                start = 0.5 if tracked else 0.0
                 progress = _scaled(bar, start, 1.0 - start)
                 run_ = analyse_chunks(
                     m.arm, m.path, m.samples, m.chunks, args.power_pressure, sink, spill, progress
                 )
                 check_result(run_, strict=args.strict)
                 bar.start("files and figures")
-                summary = summarise(run_, m.config)
+                config = m.config
+                del m  # a joint log's arrays go before the analysis of the whole run
+                summary = summarise(run_, config)
             check_values({}, summary)  # before the commit, as the text is
             text = format_summary(summary)
             shown = run_.shown

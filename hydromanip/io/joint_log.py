@@ -244,10 +244,20 @@ def read_table(path: str | Path, param: str, cap: float = math.inf) -> Table:
     chunks = table_chunks(path, param, cap)
     names = next(chunks)
     parts = list(chunks)
-    values = np.concatenate([v for v, _ in parts]) if parts else np.empty((0, len(names)))
-    if not len(values):
+    n = sum(len(v) for v, _ in parts)
+    if not n:
         raise InputError(f"{path}: expected a header line and data rows", params=(param,))
-    return Table(names, values, np.concatenate([r for _, r in parts]))
+    # each chunk copied into place and let go: the peak is the table and one chunk, not two
+    # tables (the pages of np.empty are touched only as they are written)
+    values, rows = np.empty((n, len(names))), np.empty(n, dtype=np.int64)
+    at = 0
+    for i in range(len(parts)):
+        v, r = parts[i]
+        values[at : at + len(v)], rows[at : at + len(v)] = v, r
+        at += len(v)
+        parts[i] = None
+        del v, r
+    return Table(names, values, rows)
 
 
 def _times(

@@ -131,16 +131,21 @@ def _resampled_r(zx: np.ndarray, zy: np.ndarray, starts: np.ndarray, block: int)
     differences of prefix sums of the series followed by its first ``block`` samples again
     (the wrap-around; no block reaches further)."""
     n = zx.size
-    series = np.empty((5, n + block))
-    for row, values in zip(series, (zx, zy, zx * zx, zy * zy, zx * zy), strict=True):
-        row[:n] = values
-    series[:, n:] = series[:, :block]
-    prefix = np.zeros((5, n + block + 1))
-    np.cumsum(series, axis=1, out=prefix[:, 1:])
-    whole = prefix[:, block : block + n] - prefix[:, :n]  # the sums of a full block by start
     last = n - block * (starts.shape[1] - 1)
-    s = whole.take(starts[:, :-1], axis=1).sum(axis=-1)
-    s += prefix.take(starts[:, -1] + last, axis=1) - prefix.take(starts[:, -1], axis=1)
+    s = np.empty((5, len(starts)))
+    # one series at a time: three arrays of ~n values at most, whatever the five need
+    for k, values in enumerate(
+        (lambda: zx, lambda: zy, lambda: zx * zx, lambda: zy * zy, lambda: zx * zy)
+    ):
+        series = np.empty(n + block)
+        series[:n] = values()
+        series[n:] = series[:block]
+        prefix = np.zeros(n + block + 1)
+        np.cumsum(series, out=prefix[1:])
+        del series
+        whole = prefix[block : block + n] - prefix[:n]  # the sums of a full block by start
+        s[k] = whole.take(starts[:, :-1]).sum(axis=-1)
+        s[k] += prefix.take(starts[:, -1] + last) - prefix.take(starts[:, -1])
     mx, my, sxx, syy, sxy = s / n
     den = np.sqrt(np.maximum(sxx - mx * mx, 0.0) * np.maximum(syy - my * my, 0.0))
     with np.errstate(invalid="ignore", divide="ignore"):

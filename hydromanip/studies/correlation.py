@@ -609,10 +609,12 @@ def correlation_table(
     p_lengths = _block_lengths(p, p_ranks)
     rows = []
     for group in _groups(list(columns), p.size):
-        xs = {
-            name: _pair(columns[name], p, f"column {name!r}: ", finite=False)[0] for name in group
-        }
-        rows += _rows(xs, p, p_ranks, p_lengths, rate, window, step, max_lag, seed, resamples)
+        x_all = np.empty((len(group), p.size))  # each column read into its row: no copy kept
+        for row, name in zip(x_all, group, strict=True):
+            row[:] = _pair(columns[name], p, f"column {name!r}: ", finite=False)[0]
+        rows += _rows(
+            group, x_all, p, p_ranks, p_lengths, rate, window, step, max_lag, seed, resamples
+        )
     return rows
 
 
@@ -628,7 +630,8 @@ def _groups(names: list[str], n: int) -> list[list[str]]:
 
 
 def _rows(
-    xs: dict[str, np.ndarray],
+    names: list[str],
+    x_all: np.ndarray,
     p: np.ndarray,
     p_ranks: np.ndarray,
     p_lengths: tuple[float, float] | None,
@@ -639,10 +642,11 @@ def _rows(
     seed: int,
     resamples: int,
 ) -> list[CorrelationRow]:
-    """The :class:`CorrelationRow` of each column of ``xs`` (see :func:`correlation_table`)."""
+    """The :class:`CorrelationRow` of each row of ``x_all`` (len(names), n), the columns
+    ``names`` (see :func:`correlation_table`)."""
+    xs = dict(zip(names, x_all, strict=True))
     modal = [modal_share(x) for x in xs.values()]
     degenerate = np.array([share >= DEGENERATE_SHARE for share, _ in modal], dtype=bool)
-    x_all = np.array(list(xs.values())).reshape(len(xs), p.size)
     keep = _clean(x_all, window, step) & ~degenerate[:, np.newaxis]
     sums = _windowed_sums(x_all, p, keep, window, step, max_lag)
     lags = np.arange(-max_lag, max_lag + 1)

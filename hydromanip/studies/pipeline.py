@@ -169,9 +169,10 @@ def _rebuild(parts: list[Result], f: Callable[[list[np.ndarray]], np.ndarray]) -
 
     tr, hyd = first.traj, first.hyd
     q = each(lambda r: r.traj, "q")
+    arm, task_rows = first.arm, tr.task.rows  # the pins' closure holds no part's arrays
     kin = KinematicsBatch(
         **all_of(lambda r: r.kin, ("x", "J", "L", "D")),
-        pins=lambda: evaluate(first.arm, q, tr.task.rows).pins(),
+        pins=lambda: evaluate(arm, q, task_rows).pins(),
     )
     traj_fields = ("t", "q", "dq", "ddq", "x_ref", "dx_ref", "damped")
     return replace(
