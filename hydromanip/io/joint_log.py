@@ -242,22 +242,38 @@ def read_table(path: str | Path, param: str, cap: float = math.inf) -> Table:
         InputError: As :func:`table_chunks`, and for a file without data rows.
     """
     chunks = table_chunks(path, param, cap)
-    names = next(chunks)
-    parts = list(chunks)
-    n = sum(len(v) for v, _ in parts)
+    names = next(chunks)  # the file is open and checked: a regular file within the cap
+    # filled in place, chunk by chunk, to at most one row per line of the file: the peak is
+    # the table and one chunk (the pages of np.empty are touched only as they are written)
+    bound = _line_count(Path(path))
+    try:
+        values, rows = np.empty((bound, len(names))), np.empty(bound, dtype=np.int64)
+    except MemoryError:
+        raise InputError(
+            f"{path}: {bound} lines of {len(names)} columns would need "
+            f"{bound * (len(names) + 1) * 8 / 2**30:.3g} GiB to hold; give a shorter file",
+            params=(param,),
+        ) from None
+    n = 0
+    for v, r in chunks:
+        if n + len(v) > bound:
+            raise InputError(
+                f"{path} grew while it was read; read a file that is complete", params=(param,)
+            )
+        values[n : n + len(v)], rows[n : n + len(v)] = v, r
+        n += len(v)
     if not n:
         raise InputError(f"{path}: expected a header line and data rows", params=(param,))
-    # each chunk copied into place and let go: the peak is the table and one chunk, not two
-    # tables (the pages of np.empty are touched only as they are written)
-    values, rows = np.empty((n, len(names))), np.empty(n, dtype=np.int64)
-    at = 0
-    for i in range(len(parts)):
-        v, r = parts[i]
-        values[at : at + len(v)], rows[at : at + len(v)] = v, r
-        at += len(v)
-        parts[i] = None
-        del v, r
-    return Table(names, values, rows)
+    return Table(names, values[:n], rows[:n])
+
+
+def _line_count(path: Path) -> int:
+    """The lines of ``path`` (newlines + 1): at least the rows of the table it holds."""
+    count = 1
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 24):
+            count += block.count(b"\n")
+    return count
 
 
 def _times(
