@@ -74,3 +74,15 @@ def test_fast_singular_values_and_det_equal_the_plain_ones(kind):
         np.testing.assert_allclose(
             det_fast[normal] / scale[normal], det_plain[normal] / scale[normal], atol=1e-13
         )
+
+
+def test_well_conditioned_3x3_marks_only_matrices_with_a_condition_below_the_bound():
+    # the rate law solves J dq = b by LU only where this holds: never near its damping
+    rng = np.random.default_rng(41)
+    M = rng.normal(size=(400, 3, 3))
+    M[:100, 0] = M[:100, 1] * (1 + rng.uniform(1e-8, 1e-1, size=(100, 1)))  # ill-conditioned
+    M[100:120, :, 2] = 0.0  # singular
+    ok = _fast.well_conditioned_3x3(M)
+    s = np.linalg.svd(M, compute_uv=False)
+    assert (s[ok, 0] < _fast.CLOSED_FORM_COND * s[ok, 2]).all()
+    assert not ok[100:120].any() and ok[120:].sum() > 150

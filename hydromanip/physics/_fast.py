@@ -6,6 +6,8 @@ they name (tests/test_fast.py holds them equal), for the shapes that pay, measur
   sorted |diagonal| of exactly diagonal square matrices (the paper's K_L and K), closed-form
   eigenvalues of M^T M for a well-separated, well-conditioned 3x3 (Smith 1961), the SVD
   elsewhere;
+- :func:`well_conditioned_3x3`: where that closed form holds (the rate law's batch then
+  solves J dq = b by LU, see :mod:`hydromanip.physics.rate_law`);
 - :func:`actuator_forces`, :func:`rod_velocities` (plain: those of
   :mod:`hydromanip.physics.dynamics`): one division or product per actuator where D has one
   non-zero per row and column (the paper's arm: D diagonal).
@@ -76,6 +78,12 @@ def _closed_form_3x3(M: np.ndarray) -> tuple[list[np.ndarray], np.ndarray, np.nd
         ok = (l1 - l2 > gap) & (l2 - l3 > gap) & (s3 * CLOSED_FORM_COND > s1)
         ok &= (s1 > _CLOSED_FORM_RANGE[0]) & (s1 < _CLOSED_FORM_RANGE[1])  # no over/underflow
     return [s1, s2, s3], det, ok
+
+
+def well_conditioned_3x3(M: np.ndarray) -> np.ndarray:
+    """Mask of the matrices of a (N, 3, 3) batch where :func:`_closed_form_3x3` is trusted:
+    sigma_1 / sigma_3 < CLOSED_FORM_COND, well-separated singular values, in range."""
+    return _closed_form_3x3(M)[2]
 
 
 def _is_diagonal(arr: np.ndarray) -> bool:

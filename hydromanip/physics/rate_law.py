@@ -208,14 +208,14 @@ class _Solver:
     Where J is 3x3 and its closed-form singular values (:mod:`hydromanip.physics._fast`) show
     s_1 / s_3 < 100 (far from DAMP_BELOW: never damped), J^+ = J^-1 and J^+ b is an LU solve
     (backward stable: its error, like the SVD's, is about s_1 / s_3 eps relative); the SVD's
-    damped inverse serves every other sample. The batched SVD of 3x3 matrices costs ~5 us a
-    matrix, the closed form and two solves ~1 us (docs/performance.md).
+    damped inverse serves every other sample (the batched SVD costs several times the closed
+    form and two solves: docs/performance.md).
     """
 
     def __init__(self, J: np.ndarray) -> None:
         easy = np.zeros(len(J), dtype=bool)
         if J.shape[1:] == (3, 3):
-            easy = _fast._closed_form_3x3(J)[2]
+            easy = _fast.well_conditioned_3x3(J)
         self.easy, self.hard = easy, ~easy
         self.J, self.inv = J[easy], damped_inverse(J[self.hard])
         self.damped = np.zeros(len(J), dtype=bool)
