@@ -11,6 +11,11 @@ Blocks (``--blocks``, default all):
 
 - ``optimize`` (docs/optimize.md): the default search's placements (evaluated, reachable,
   feasible), its time and the ``--quick`` search's (~3 minutes);
+- ``optimize-spearman`` (docs/optimize.md): the table of each measure's Spearman rho with the
+  pump energy across the placements searched, its direction and the energy at its optimum, for
+  the default search and a longer one (``--long-args``; ~3 minutes more);
+- ``optimize-paper`` (docs/optimize.md): the energy where the paper's directions put the task,
+  in the same two searches, and the signs found against Table 2;
 - ``run-correlations`` (README.md and docs/physics.md): the correlation table the default run
   prints (``hydromanip run --no-viewer``), with its intervals and verdicts;
 - ``reproduce`` (docs/reproduce.md): what ``hydromanip reproduce`` prints.
@@ -19,6 +24,7 @@ Blocks (``--blocks``, default all):
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -100,8 +106,10 @@ def reproduce_block(extra: list[str]) -> str:
     )
 
 
-def _optimize(extra: list[str]) -> tuple[dict, float]:
-    """(the search's summary, wall seconds) of ``hydromanip optimize EXTRA``."""
+@functools.cache
+def _optimize(extra: tuple[str, ...]) -> tuple[dict, float]:
+    """(the search's summary, wall seconds) of ``hydromanip optimize EXTRA``, run once for all
+    the blocks that quote it."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "o"
         argv = [sys.executable, "-c", _CLI, "optimize", *extra, "--quiet"]
@@ -114,8 +122,8 @@ def _optimize(extra: list[str]) -> tuple[dict, float]:
 
 def optimize_block(full: list[str], quick: list[str]) -> str:
     """The text of the ``optimize`` block: the search of ``full`` and that of ``quick``."""
-    s, wall = _optimize(full)
-    q, quick_wall = _optimize(quick)
+    s, wall = _optimize(tuple(full))
+    q, quick_wall = _optimize(tuple(quick))
     search, qs = s["search"], q["search"]
     full_cmd = " ".join(["hydromanip optimize", *full])
     quick_cmd = " ".join(["hydromanip optimize", *quick])
@@ -129,6 +137,127 @@ def optimize_block(full: list[str], quick: list[str]) -> str:
         f"{quick_wall:.0f} s, optimum {q['energy_optimum']['energy_per_lap_J']:.0f} J. "
         f"(Made by `python scripts/docs_numbers.py` at commit {_commit()} on {_machine()}; the "
         "times depend on the machine and its load, the counts do not.)"
+    )
+
+
+#: How the tables name an ellipsoid and a measure.
+_ELLIPSOID = {"mve": "MVE", "mfe": "MFE", "mpe": "MPE", "mpe_nl": "MPE nonlinear"}
+_MEASURE = {"yoshikawa": "Yoshikawa"}
+
+
+def _label(measure: str) -> str:
+    """E.g. "MVE Yoshikawa" for ``mve_yoshikawa``."""
+    ellipsoid, name = measure.rsplit("_", 1)
+    return f"{_ELLIPSOID[ellipsoid]} {_MEASURE.get(name, name)}"
+
+
+def _f(v: float | None, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def _as_good(row: dict) -> str:
+    """The range of energy ratios over the placements as good in the measure ("-": none)."""
+    near = row.get("near_best")
+    return f"{near['ratio_min']:.3f}-{near['ratio_max']:.3f}" if near else "-"
+
+
+def spearman_table(full: dict, long: dict) -> str:
+    """Markdown: per measure (MPE nonlinear aside), rho over the feasible and over all reachable
+    placements of search ``full``, the direction that lowers energy, the energy at the measure's
+    optimum over the energy optimum and the range as good; then rho, ratio and range of
+    search ``long``; then how far MPE nonlinear is from MPE (summaries of ``optimize``)."""
+    sp, lsp = full["spearman"], long["spearman"]
+    rows = {r["measure"]: r for r in full["index_optima"]}
+    long_rows = {r["measure"]: r for r in long["index_optima"]}
+    lines = [
+        f"| measure | rho, feasible ({sp['n_feasible']}) | rho, all ({sp['n_all']}) | lower "
+        "energy when | energy / optimum | as good | rho, feasible "
+        f"({lsp['n_feasible']}), long | energy / optimum, long | as good, long |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for m, r in rows.items():
+        if m.startswith("mpe_nl_"):
+            continue
+        lr = long_rows[m]
+        lines.append(
+            f"| {_label(m)} | {_f(sp['feasible'][m], '+.3f')} | {_f(sp['all'][m], '+.3f')} | "
+            f"{r['direction'] or '-'} | {_f(r['ratio_to_optimum'], '.3f')} | {_as_good(r)} | "
+            f"{_f(lsp['feasible'][m], '+.3f')} | {_f(lr['ratio_to_optimum'], '.3f')} | "
+            f"{_as_good(lr)} |"
+        )
+    return "\n".join([*lines, "", _nonlinear(full)])
+
+
+def _nonlinear(summary: dict) -> str:
+    """How far MPE nonlinear's rho (feasible) and energy ratio are from MPE's."""
+    sp = summary["spearman"]["feasible"]
+    rows = {r["measure"]: r for r in summary["index_optima"]}
+    pairs = [
+        (m, "mpe_nl_" + m[len("mpe_") :])
+        for m in rows
+        if m.startswith("mpe_") and not m.startswith("mpe_nl_")
+    ]
+
+    def largest(values) -> str:
+        gaps = [abs(x - y) for x, y in values if x is not None and y is not None]
+        return f"{max(gaps):.2g}" if gaps else "-"
+
+    rho = largest((sp[a], sp[b]) for a, b in pairs)
+    ratio = largest((rows[a]["ratio_to_optimum"], rows[b]["ratio_to_optimum"]) for a, b in pairs)
+    return (
+        f"MPE nonlinear (K instead of K_L), default search: its rho differs from MPE's by at "
+        f"most {rho}, its energy / optimum by at most {ratio}."
+    )
+
+
+_SIGN = {1: "+", -1: "-", 0: "0"}
+
+
+def paper_table(full: dict, long: dict) -> str:
+    """Markdown: the energy over the optimum where the paper's text and Table 2's signs put the
+    task, in search ``full`` (``long`` in brackets); then the signs found against Table 2."""
+    pf, pl = full["paper"], long["paper"]
+
+    def ratios(a: dict, b: dict) -> str:
+        return f"{_f(a['ratio_to_optimum'], '.3f')} ({_f(b['ratio_to_optimum'], '.3f')})"
+
+    lines = [
+        "| choice | energy / optimum (longer search) |",
+        "| --- | --- |",
+        '| the text: maximise MPE isotropy ("isotropy up, power down") | '
+        f"{ratios(pf['text'], pl['text'])} |",
+    ]
+    found = []
+    for row, lrow in zip(pf["table2"], pl["table2"], strict=True):
+        base = row["measure"].rsplit("_", 1)[1]
+        name = _MEASURE.get(base, base)
+        way = "power up: minimise" if row["paper_sign"] > 0 else "power down: maximise"
+        lines.append(f"| Table 2, {name} up = {way} MPE {name} | {ratios(row, lrow)} |")
+        verdict = "agrees" if row["found_sign"] == row["paper_sign"] else "**disagrees**"
+        found.append(
+            f"{name} {_SIGN[row['found_sign']]} (Table 2: {_SIGN[row['paper_sign']]}, {verdict})"
+        )
+    iso = next(r for r in pf["table2"] if r["measure"] == "mpe_isotropy")["found_sign"]
+    text = {-1: "agrees with", 1: "has the opposite of", 0: "cannot be told from"}[iso]
+    return "\n".join(
+        [
+            *lines,
+            "",
+            "Signs found over the feasible placements of the default search against Table 2 "
+            f"(MPE): {', '.join(found)}. The paper's text (isotropy up, power down) {text} "
+            "the sign found.",
+        ]
+    )
+
+
+def _searches_block(name: str, table, full: list[str], long: list[str]) -> str:
+    """The text of block ``name``: ``table`` of the summaries of searches ``full``, ``long``."""
+    s, _ = _optimize(tuple(full))
+    lg, _ = _optimize(tuple(long))
+    commands = " and ".join(f"`{' '.join(['hydromanip optimize', *a])}`" for a in (full, long))
+    return (
+        f"{commands} (made by `python scripts/docs_numbers.py --blocks {name}` at commit "
+        f"{_commit()}):\n\n{table(s, lg)}"
     )
 
 
@@ -149,7 +278,9 @@ def rewrite(path: Path, name: str, text: str) -> bool:
     return new != doc
 
 
-BLOCKS = ("optimize", "run-correlations", "reproduce")
+BLOCKS = ("optimize", "optimize-spearman", "optimize-paper", "run-correlations", "reproduce")
+#: The longer search of docs/optimize.md's tables (their "long" columns).
+LONG_SEARCH = "--grid 14 --popsize 8 --maxiter 20 --refine 60 --index-refine 30"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -171,6 +302,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--quick-args", default="--quick", help="options of the quick search (default --quick)"
     )
+    p.add_argument(
+        "--long-args",
+        default=LONG_SEARCH,
+        help=f"options of the longer search (default {LONG_SEARCH!r})",
+    )
     p.add_argument("--run-args", default="", help="options of the run (default: none)")
     p.add_argument("--reproduce-args", default="", help="options of reproduce (default: none)")
     args = p.parse_args(argv)
@@ -178,6 +314,11 @@ def main(argv: list[str] | None = None) -> int:
     if "optimize" in args.blocks:
         text = optimize_block(args.optimize_args.split(), args.quick_args.split())
         targets.append((args.docs / "optimize.md", "optimize", text))
+    searches = (args.optimize_args.split(), args.long_args.split())
+    for name, table in (("optimize-spearman", spearman_table), ("optimize-paper", paper_table)):
+        if name in args.blocks:
+            text = _searches_block(name, table, *searches)
+            targets.append((args.docs / "optimize.md", name, text))
     if "run-correlations" in args.blocks:
         text = run_block(args.run_args.split())
         targets += [(f, "run-correlations", text) for f in (args.readme, args.docs / "physics.md")]
