@@ -9,8 +9,9 @@ repository (about 2 minutes on a 2-core machine):
 
 Blocks (``--blocks``, default all):
 
-- ``optimize`` (docs/optimize.md): the default search's placements (evaluated, reachable,
-  feasible), its time and the ``--quick`` search's (~3 minutes);
+- ``optimize`` (docs/optimize.md): the full search's placements (evaluated, reachable,
+  feasible), its time and the quick search's (~3 minutes); the searches count the pump's
+  energy (``--energy supply``), as docs/optimize.md does;
 - ``optimize-spearman`` (docs/optimize.md): the table of each measure's Spearman rho with the
   pump energy across the placements searched, its direction and the energy at its optimum, for
   the default search and a longer one (``--long-args``; ~3 minutes more);
@@ -279,8 +280,13 @@ def rewrite(path: Path, name: str, text: str) -> bool:
 
 
 BLOCKS = ("optimize", "optimize-spearman", "optimize-paper", "run-correlations", "reproduce")
-#: The longer search of docs/optimize.md's tables (their "long" columns).
-LONG_SEARCH = "--grid 14 --popsize 8 --maxiter 20 --refine 60 --index-refine 30"
+#: docs/optimize.md's searches count the paper's pump energy (p_s Q), not the default
+#: electrical one: the default search, the quick one and the longer one of the tables.
+SEARCHES = {
+    "optimize": "--energy supply",
+    "quick": "--quick --energy supply",
+    "long": "--energy supply --grid 14 --popsize 8 --maxiter 20 --refine 60 --index-refine 30",
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -294,19 +300,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--blocks", nargs="+", choices=BLOCKS, default=list(BLOCKS), help="blocks to rewrite"
     )
-    p.add_argument(
-        "--optimize-args",
-        default="",
-        help="options of the full search (default: none, the default search)",
-    )
-    p.add_argument(
-        "--quick-args", default="--quick", help="options of the quick search (default --quick)"
-    )
-    p.add_argument(
-        "--long-args",
-        default=LONG_SEARCH,
-        help=f"options of the longer search (default {LONG_SEARCH!r})",
-    )
+    for name, what in (("optimize", "full"), ("quick", "quick"), ("long", "longer")):
+        p.add_argument(
+            f"--{name}-args",
+            default=SEARCHES[name],
+            help=f"options of the {what} search (default {SEARCHES[name]!r})",
+        )
     p.add_argument("--run-args", default="", help="options of the run (default: none)")
     p.add_argument("--reproduce-args", default="", help="options of reproduce (default: none)")
     args = p.parse_args(argv)
