@@ -3,7 +3,7 @@
 Each quoted block lies between ``<!-- numbers:NAME -->`` and ``<!-- /numbers:NAME -->`` in a
 docs file; this script runs the commands behind it and rewrites the block, stating the command,
 the commit and the machine, so that no number in it can go stale unnoticed. Run it from the
-repository (about 2 minutes on a 2-core machine):
+repository (about 20 minutes on a 2-core machine; ``--blocks`` picks some):
 
     python scripts/docs_numbers.py
 
@@ -17,6 +17,10 @@ Blocks (``--blocks``, default all):
   the default search and a longer one (``--long-args``; ~3 minutes more);
 - ``optimize-paper`` (docs/optimize.md): the energy where the paper's directions put the task,
   in the same two searches, and the signs found against Table 2;
+- ``optimize-rates`` (docs/optimize.md): how the energy per lap converges with the rate, at
+  the default placement and at the full search's optimum (seconds, after that search);
+- ``erd-circles`` (docs/own_arm.md): ``scripts/erd_circles.py``'s table of the automatic
+  circle of each example-robot-data arm the docs name (``--erd-robots``; ~10 minutes);
 - ``run-correlations`` (README.md and docs/physics.md): the correlation table the default run
   prints (``hydromanip run --no-viewer``), with its intervals and verdicts;
 - ``reproduce`` (docs/reproduce.md): what ``hydromanip reproduce`` prints.
@@ -25,6 +29,7 @@ Blocks (``--blocks``, default all):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import os
@@ -138,6 +143,80 @@ def optimize_block(full: list[str], quick: list[str]) -> str:
         f"{quick_wall:.0f} s, optimum {q['energy_optimum']['energy_per_lap_J']:.0f} J. "
         f"(Made by `python scripts/docs_numbers.py` at commit {_commit()} on {_machine()}; the "
         "times depend on the machine and its load, the counts do not.)"
+    )
+
+
+#: The rates of docs/optimize.md's table of the search rate [Hz], against 500 Hz x 2 laps.
+RATES = (200.0, 100.0, 50.0, 25.0)
+
+
+def _energy_boundary(extra: list[str]) -> str:
+    """The ``--energy`` of ``hydromanip optimize EXTRA`` (its default: electric)."""
+    return extra[extra.index("--energy") + 1] if "--energy" in extra else "electric"
+
+
+def rates_block(full: list[str]) -> str:
+    """The text of the ``optimize-rates`` block: how far the energy per lap of one lap at each
+    of :data:`RATES` is from that of 500 Hz x 2 laps, at the default placement and at the
+    energy optimum of the search ``full``, and 1 lap against 2 at 500 Hz."""
+    from hydromanip import DEFAULT_ACTUATORS, Circle, build_arm, load_actuators, load_robot
+    from hydromanip.studies.optimize import energy_per_lap
+    from hydromanip.studies.pipeline import analyse_circle
+
+    s, _ = _optimize(tuple(full))
+    arm = build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
+    boundary = _energy_boundary(full)
+    opt = s["energy_optimum"]
+    places = [Circle(), Circle(center=tuple(opt["center_m"]), normal=tuple(opt["normal"]))]
+
+    def energy(place: Circle, rate: float, laps: int) -> float:
+        circle = dataclasses.replace(place, rate=rate, laps=laps)
+        return energy_per_lap(analyse_circle(arm, circle), boundary)
+
+    ref = [energy(c, 500.0, 2) for c in places]
+    c = ", ".join(f"{v:.3f}" for v in opt["center_m"])
+    lines = [
+        f"| rate | default placement (0.80, 0, 0) | energy optimum ({c}) |",
+        "| --- | --- | --- |",
+    ]
+    for rate in (500.0, *RATES):
+        gaps = [abs(energy(p, rate, 1) - e) / e for p, e in zip(places, ref, strict=True)]
+        what = "500 Hz x 1 lap" if rate == 500.0 else f"{rate:g} Hz"
+        lines.append(f"| {what} | {gaps[0]:.1e} | {gaps[1]:.1e} |")
+    worst = s["search"]["max_search_vs_full_relative_difference"]
+    return (
+        f"Energy per lap ({boundary}) of one lap at each rate against 500 Hz x 2 laps, relative; "
+        f"the optimum of `{' '.join(['hydromanip optimize', *full])}` (made by `python "
+        f"scripts/docs_numbers.py --blocks optimize-rates` at commit {_commit()}):\n\n"
+        + "\n".join(lines)
+        + f"\n\nIn that search the largest difference between a finalist's search energy and its "
+        f"full-settings energy is {_f(worst, '.1e')} (`search.max_search_vs_full_relative_"
+        "difference`)."
+    )
+
+
+#: The example-robot-data arms of docs/own_arm.md's table.
+ERD_ROBOTS = (
+    "ur5 ur10 panda xarm7 z1 so101 kinova bravo7_no_ee a1 go2 double_pendulum "
+    "double_pendulum_simple asr_twodof anymal_c"
+)
+
+
+def erd_block(names: list[str]) -> str:
+    """The text of the ``erd-circles`` block: the table ``scripts/erd_circles.py NAMES``
+    prints."""
+    done = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "erd_circles.py"), *names],
+        check=True,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    table = [line for line in done.stdout.splitlines() if line.startswith("|")]
+    return (
+        f"`python scripts/erd_circles.py {' '.join(names)}` (made by `python "
+        f"scripts/docs_numbers.py --blocks erd-circles` at commit {_commit()}):\n\n"
+        + "\n".join(table)
     )
 
 
@@ -279,7 +358,15 @@ def rewrite(path: Path, name: str, text: str) -> bool:
     return new != doc
 
 
-BLOCKS = ("optimize", "optimize-spearman", "optimize-paper", "run-correlations", "reproduce")
+BLOCKS = (
+    "optimize",
+    "optimize-spearman",
+    "optimize-paper",
+    "optimize-rates",
+    "erd-circles",
+    "run-correlations",
+    "reproduce",
+)
 #: docs/optimize.md's searches count the paper's pump energy (p_s Q), not the default
 #: electrical one: the default search, the quick one and the longer one of the tables.
 SEARCHES = {
@@ -306,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
             default=SEARCHES[name],
             help=f"options of the {what} search (default {SEARCHES[name]!r})",
         )
+    p.add_argument("--erd-robots", default=ERD_ROBOTS, help="the arms of docs/own_arm.md's table")
     p.add_argument("--run-args", default="", help="options of the run (default: none)")
     p.add_argument("--reproduce-args", default="", help="options of reproduce (default: none)")
     args = p.parse_args(argv)
@@ -318,6 +406,12 @@ def main(argv: list[str] | None = None) -> int:
         if name in args.blocks:
             text = _searches_block(name, table, *searches)
             targets.append((args.docs / "optimize.md", name, text))
+    if "optimize-rates" in args.blocks:
+        text = rates_block(args.optimize_args.split())
+        targets.append((args.docs / "optimize.md", "optimize-rates", text))
+    if "erd-circles" in args.blocks:
+        text = erd_block(args.erd_robots.split())
+        targets.append((args.docs / "own_arm.md", "erd-circles", text))
     if "run-correlations" in args.blocks:
         text = run_block(args.run_args.split())
         targets += [(f, "run-correlations", text) for f in (args.readme, args.docs / "physics.md")]

@@ -26,7 +26,7 @@ def _script():
 
 #: A small search (~25 placements): the optimize blocks are made from it in the tests.
 SMALL = "--quick --grid 2 --maxiter 1 --refine 2 --index-refine 1 --workers 1"
-OPTIMIZE_BLOCKS = ("optimize", "optimize-spearman", "optimize-paper")
+OPTIMIZE_BLOCKS = ("optimize", "optimize-spearman", "optimize-paper", "optimize-rates")
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_the_optimize_block_is_rewritten_from_the_runs(small_search):
     _, text = small_search
     assert "<!-- numbers:optimize -->" in (REPO / "docs" / "optimize.md").read_text()
     assert text.startswith("before\n<!-- numbers:optimize -->\n") and text.endswith(
-        "\n<!-- /numbers:optimize-paper -->\nafter\n"
+        "\n<!-- /numbers:optimize-rates -->\nafter\n"
     )
     assert "old 443" not in text and f"hydromanip optimize {SMALL}" in text
     m = re.search(
@@ -123,16 +123,57 @@ def test_the_committed_optimize_tables_have_the_scripts_form(small_search):
     """The committed tables are the script's, made with its default searches: the same rows
     and columns as a fresh block (numbers masked). Their numbers take the full searches to
     check (~6 minutes): ``python scripts/docs_numbers.py --blocks optimize-spearman
-    optimize-paper`` rewrites them."""
+    optimize-paper optimize-rates`` rewrites them."""
     _, fresh = small_search
     committed = (REPO / "docs" / "optimize.md").read_text()
     searches = _script().SEARCHES
     defaults = " and ".join(f"`hydromanip optimize {searches[k]}`" for k in ("optimize", "long"))
-    for name in ("optimize-spearman", "optimize-paper"):
+    for name in ("optimize-spearman", "optimize-paper", "optimize-rates"):
         old, new = _block(committed, name), _block(fresh, name)
-        assert old.startswith(defaults + " (made by"), f"{name}: not the default searches"
+        made = (
+            old.startswith(defaults + " (made by")
+            if name != "optimize-rates"
+            else (f"the optimum of `hydromanip optimize {searches['optimize']}` (made by" in old)
+        )
+        assert made, f"{name}: not made from the default searches"
         masked = [[_mask(c) for c in row] for row in _rows(old)]
         assert masked == [[_mask(c) for c in row] for row in _rows(new)], name
+
+
+def test_the_search_rate_table_converges_as_the_docs_say(small_search):
+    # docs/optimize.md, "Search rate": one lap at 25 Hz is within 1e-3 of 500 Hz x 2 laps, and
+    # one lap at 500 Hz within 1e-9 (whole laps of a periodic motion), at both placements.
+    _, text = small_search
+    rows = _rows(_block(text, "optimize-rates"))
+    assert [r[0] for r in rows[2:]] == ["500 Hz x 1 lap", "200 Hz", "100 Hz", "50 Hz", "25 Hz"]
+    gaps = [[float(c) for c in r[1:]] for r in rows[2:]]
+    assert all(0 <= g < 1e-9 for g in gaps[0]) and all(0 <= g < 1e-3 for r in gaps for g in r)
+
+
+def test_the_own_arm_table_is_the_one_erd_circles_prints(tmp_path):
+    # The block is rewritten from scripts/erd_circles.py's table, here of two arms that get no
+    # circle in space (at once); the committed one has the same columns and lists the
+    # script's default arms.
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "own_arm.md").write_text(
+        "before\n<!-- numbers:erd-circles -->\nold\n<!-- /numbers:erd-circles -->\nafter\n"
+    )
+    names = ["double_pendulum", "asr_twodof"]
+    argv = ["--docs", str(docs), "--blocks", "erd-circles", "--erd-robots", " ".join(names)]
+    assert _script().main(argv) == 0
+    text = (docs / "own_arm.md").read_text()
+    assert text.startswith("before\n") and text.endswith("\nafter\n") and "old" not in text
+    rows = _rows(_block(text, "erd-circles"))
+    assert [r[0] for r in rows[2:]] == names
+    assert all(
+        r[4].startswith("none: the task has 3 axes (xyz) but the arm has 2") for r in rows[2:]
+    )
+    default = _script().ERD_ROBOTS
+    committed = _block((REPO / "docs" / "own_arm.md").read_text(), "erd-circles")
+    assert committed.startswith(f"`python scripts/erd_circles.py {default}` (made by")
+    assert _rows(committed)[:2] == rows[:2]
+    assert list(dict.fromkeys(r[0] for r in _rows(committed)[2:])) == default.split()
 
 
 def _fenced(text: str, name: str) -> str:
