@@ -6,6 +6,9 @@ feasibility of each k."""
 from __future__ import annotations
 
 import math
+import weakref
+from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from hydromanip.model.arm import build_arm
 from hydromanip.model.robot import DEFAULT_ACTUATORS, load_robot
 from hydromanip.physics.drives import with_drive
 from hydromanip.physics.trajectory import Circle, track
+from hydromanip.studies import correlation
 from hydromanip.studies.pipeline import analyse_trajectory, concatenate
 from hydromanip.studies.stream import (
     RANKED,
@@ -138,3 +142,36 @@ def test_concatenated_parts_of_a_result_are_the_result(arm):
         np.testing.assert_array_equal(a[name], b[name])
     np.testing.assert_array_equal(joined.kin.base, result.kin.base)
     np.testing.assert_array_equal(joined.K_L, result.K_L)
+
+
+class _Counting(Mapping):
+    """A run's ranked columns, each a fresh copy when looked up (as a spilled column is read
+    from its file); ``most`` counts the copies alive at once."""
+
+    def __init__(self, columns):
+        self._columns, self._refs, self.most = columns, [], 0
+
+    def __getitem__(self, name):
+        x = np.array(self._columns[name])
+        self._refs = [r for r in self._refs if r() is not None] + [weakref.ref(x)]
+        self.most = max(self.most, len(self._refs))
+        return x
+
+    def __iter__(self):
+        return iter(self._columns)
+
+    def __len__(self):
+        return len(self._columns)
+
+
+def test_the_summary_reads_a_long_runs_ranked_columns_one_group_at_a_time(arm, monkeypatch):
+    """With groups of one column (a run too long for two in GROUP_BYTES), the summary holds
+    the power and one measure column at a time, never all 18 of them, and gives the summary
+    of the run's columns held in memory."""
+    circle = Circle(laps=1, rate=1000.0)
+    run = run_of(analyse_trajectory(arm, circle, track(arm, circle)))
+    expected = summarise(run, {})
+    monkeypatch.setattr(correlation, "GROUP_BYTES", 8 * run.samples)
+    counting = _Counting(run.ranked)
+    assert summarise(replace(run, ranked=counting), {}) == expected
+    assert counting.most <= 3  # the power, a column, and the copy being read into its row

@@ -320,7 +320,7 @@ def _warn_if_degrees(path: Path, arm, q: np.ndarray, revolute: list[bool]) -> No
     all of them read as degrees keep inside: a log in degrees read as radians."""
     rev = np.flatnonzero(revolute)
     lo, hi = arm.lower[rev], arm.upper[rev]
-    low, high = q[:, rev].min(axis=0), q[:, rev].max(axis=0)
+    low, high = q.min(axis=0)[rev], q.max(axis=0)[rev]  # no copy of the log's columns
     outside = (low < lo) | (high > hi)
     if not outside.any():
         return
@@ -440,4 +440,6 @@ def _joint_block(
             f"joint ({', '.join(joints)}) or none",
             params=("joint_trajectory",),
         )
-    return values[:, [names.index(f"{prefix}{j}") for j in joints]] * scale
+    block = values[:, [names.index(f"{prefix}{j}") for j in joints]]  # a copy: scaled in place
+    block *= scale
+    return block

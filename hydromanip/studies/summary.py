@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 
 import numpy as np
 
@@ -158,6 +158,25 @@ def _stroke_line(row: dict) -> str:
     )
 
 
+class _Some(Mapping[str, np.ndarray]):
+    """The columns ``names`` of ``columns``, each read only when looked up: the analysis
+    takes a long run's spilled columns one group at a time, never all at once."""
+
+    def __init__(self, columns: Mapping[str, np.ndarray], names: tuple[str, ...]):
+        self._columns, self._names = columns, names
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._names:
+            raise KeyError(name)
+        return self._columns[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
 def summarise(run: Run | Result, config: dict) -> dict:
     """A JSON-serialisable summary of a run (a :class:`~hydromanip.studies.stream.Run`, or a
     whole :class:`Result`; docs/physics.md §12; energies §7.2).
@@ -166,7 +185,7 @@ def summarise(run: Run | Result, config: dict) -> dict:
     """
     run = run if isinstance(run, Run) else run_of(run)
     ranked = run.ranked
-    measures = {name: ranked[name] for name in (*MEASURE_NAMES, "det_J", "det_KL")}
+    measures = _Some(ranked, (*MEASURE_NAMES, "det_J", "det_KL"))
     analysis = analyse(measures, ranked["P_supply"], run.path.rate)
     periodic = run.path.periodic
     peaks = {k: _plain(v) for k, v in run.peaks.items()}
