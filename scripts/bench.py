@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import os
 import platform
@@ -294,6 +295,69 @@ def run_command(extra: list[str], repeats: int) -> dict:
     return out
 
 
+def peak_run(cmd: list[str]) -> dict:
+    """Wall time [s], CPU time [s] and peak resident memory [bytes] of one command: the
+    ``ru_maxrss`` of ``wait4``, the largest of the command's process and of its waited
+    descendants (the figure processes)."""
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode:
+        sys.exit(f"{' '.join(cmd)} failed: {proc.stderr.read().decode().strip()}")
+    return {
+        "seconds": wall,
+        "cpu_seconds": usage.ru_utime + usage.ru_stime,
+        "peak_bytes": usage.ru_maxrss * 1024,
+    }
+
+
+#: The command line of the checkout (``python -c``, run from its root).
+_CLI = "import sys; from hydromanip.cli import main; sys.exit(main(sys.argv[1:]))"
+#: The longest circle of :func:`memory_costs` [samples] (10^7 would take ~10 min).
+CIRCLE_MEMORY_MAX = 10**6
+
+
+def _peak_text(r: dict) -> str:
+    return (
+        f"{r['seconds']:.1f} s, {r['cpu_seconds']:.1f} s CPU, {r['peak_bytes'] / 1e6:.0f} MB peak"
+    )
+
+
+def memory_costs(rows: list[int]) -> list[dict]:
+    """Peak memory of ``hydromanip run --joint-trajectory LOG --format parquet`` on logs of
+    ``rows`` rows (scripts/make_long_log.py: the example arm's log at 500 Hz, repeated), and of
+    the circle at as many samples (``--laps``, parquet); the slope between sizes is the memory
+    of an extra sample."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from make_long_log import write_long_log
+
+    out = []
+    cli = [sys.executable, "-c", _CLI, "run", "--no-viewer", "--quiet"]
+    cli += ["--format", "parquet", "--max-memory", "1e6"]
+    for n in rows:
+        with tempfile.TemporaryDirectory() as tmp:
+            log = Path(tmp) / "log.csv"
+            write_long_log(log, n, 500.0)
+            size = log.stat().st_size
+            entry = {"rows": n, "log_bytes": size}
+            entry["log"] = peak_run([*cli, "--joint-trajectory", str(log), "--out", f"{tmp}/l"])
+        text = _peak_text(entry["log"])
+        if n <= CIRCLE_MEMORY_MAX:
+            with tempfile.TemporaryDirectory() as tmp:
+                laps = max(1, round(n / Circle().samples_per_lap))
+                entry["circle"] = peak_run([*cli, "--laps", str(laps), "--out", f"{tmp}/c"])
+            text += f"; circle {_peak_text(entry['circle'])}"
+        out.append(entry)
+        print(f"{n:.0e} samples: log ({size / 1e6:.0f} MB) {text}", flush=True)
+    for a, b in itertools.pairwise(out):
+        for kind in (k for k in ("log", "circle") if k in a and k in b):
+            slope = (b[kind]["peak_bytes"] - a[kind]["peak_bytes"]) / (b["rows"] - a["rows"])
+            print(f"{kind}: {a['rows']:.0e} -> {b['rows']:.0e}: {slope:.0f} bytes per sample")
+    return out
+
+
 def command_costs(repeats: int, quick: bool) -> dict:
     """The whole command as a user meets it: the default circle (2 laps, 4000 samples), a
     long run (50 laps, 10^5 samples; 10 laps with ``--quick``) and, from the two, the cost of
@@ -425,7 +489,20 @@ def main(argv=None) -> int:
         action="store_true",
         help="also time one whole analysis per size in a fresh process (fresh memory)",
     )
+    p.add_argument(
+        "--memory",
+        help="only the peak memory of a joint log and a circle run of these samples "
+        "(comma separated, e.g. 1e5,1e6,1e7; the 10^7-row log is 1.8 GB in a temporary folder)",
+    )
     args = p.parse_args(argv)
+    if args.memory:
+        report = {
+            "machine": machine(),
+            "memory": memory_costs([int(float(s)) for s in args.memory.split(",")]),
+        }
+        if args.json:
+            args.json.write_text(json.dumps(report, indent=2))
+        return 0
     if args.quick:
         args.sizes, args.repeats = "1e3,1e4", 2
     sizes = [int(float(s)) for s in args.sizes.split(",")]

@@ -1078,17 +1078,17 @@ def test_ctrl_c_while_the_summary_is_made_stops_the_timeseries_thread(previous, 
     assert threading.active_count() == threads  # no thread left behind
 
 
-def test_disk_full_while_the_timeseries_is_written_in_its_thread_leaves_previous_results(
+def test_disk_full_while_the_timeseries_is_written_chunk_by_chunk_leaves_previous_results(
     previous, capsys, monkeypatch
 ):
-    """The timeseries is written in a thread beside the summary: its error ends the run as
-    any other write error, once, and the previous set stays whole."""
+    """The timeseries is written chunk by chunk as the analysis streams: its error ends the
+    run as any other write error, once, and the previous set stays whole."""
     before = snapshot(previous)
 
-    def full(path, *args, **kwargs):
-        raise OutputError(f"cannot write {path}: No space left on device", path=str(path))
+    def full(writer, columns):
+        raise OutputError("cannot write timeseries.csv: No space left on device", path="x")
 
-    monkeypatch.setattr("hydromanip.io.timeseries.write_timeseries", full)
+    monkeypatch.setattr("hydromanip.io.timeseries.TimeseriesWriter.write", full)
     code, err = cli(capsys, QUICK, previous)
     assert_failed(code, err, PROG, "No space left on device", "unchanged")
     assert_untouched(previous, before)

@@ -27,7 +27,8 @@ from hydromanip.io.output import check_values, result_set, write_text
 from hydromanip.physics.trajectory import Circle
 from hydromanip.studies.budget import (
     BASE_BYTES,
-    RUN_BYTES_PER_SAMPLE_JOINT,
+    RESULT_BYTES_PER_SAMPLE_JOINT,
+    STREAM_BYTES_PER_SAMPLE_JOINT,
     Budget,
     BudgetError,
     map_budget,
@@ -168,7 +169,7 @@ def test_absurd_numbers_are_refused_before_any_work(argv, option, tmp_path, caps
 @pytest.mark.parametrize(
     "argv, options",
     [
-        (["run", "--rate", "1000000"], "--rate, --period, --laps, --max-memory"),
+        (["run", "--rate", "10000000"], "--rate, --period, --laps, --max-memory"),
         (["run", "--trail", "1000000"], "--rate, --period, --laps, --trail, --max-memory"),
         (["map", "--n", "1000000000000"], "--n, --max-memory"),
         (["optimize", "--grid", "1000000"], "--grid"),
@@ -194,8 +195,13 @@ def test_max_memory_option_sets_the_limit(tmp_path, capsys):
 
 def test_budget_is_linear_in_the_work_and_refuses_above_the_limit():
     small, large = run_budget(1000.0, 3), run_budget(3000.0, 3)
-    assert large.bytes - small.bytes == pytest.approx(2000 * 3 * RUN_BYTES_PER_SAMPLE_JOINT)
-    assert small.bytes - BASE_BYTES == pytest.approx(1000 * 3 * RUN_BYTES_PER_SAMPLE_JOINT)
+    assert large.bytes - small.bytes == pytest.approx(2000 * 3 * RESULT_BYTES_PER_SAMPLE_JOINT)
+    assert small.bytes - BASE_BYTES == pytest.approx(1000 * 3 * RESULT_BYTES_PER_SAMPLE_JOINT)
+    # in chunks: one chunk as a whole result, then the streamed cost of every sample
+    day = run_budget(1e7, 3, chunk=65536.0)
+    assert day.bytes - BASE_BYTES == pytest.approx(
+        65536 * 3 * RESULT_BYTES_PER_SAMPLE_JOINT + 1e7 * 3 * STREAM_BYTES_PER_SAMPLE_JOINT
+    )
     assert run_budget(1e300, 3).bytes > 1e300  # a float: no overflow, no wrap-around
     assert small.check(small.bytes / 2**20) is small  # the limit itself is allowed
     with pytest.raises(BudgetError) as info:

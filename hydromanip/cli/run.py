@@ -118,10 +118,11 @@ class Motion(NamedTuple):
     chunks: Callable[[int], Iterable[Chunk]]
 
 
-def motion(args: argparse.Namespace, bar: StagedBar | None = None) -> Motion:
-    """The joint motion of the options: the arm loaded, the work budgeted, a circle placed and
-    a path tracked (the analysis stage's first half), or a joint log's motion in chunks;
-    ``bar``: a progress bar of :func:`_stages` (or None)."""
+def motion(args: argparse.Namespace, bar: StagedBar | None = None, whole: bool = False) -> Motion:
+    """The joint motion of the options: the arm loaded, the work budgeted (for an analysis in
+    chunks, or ``whole``), a circle placed and a path tracked (the analysis stage's first
+    half), or a joint log's motion in chunks; ``bar``: a progress bar of :func:`_stages` (or
+    None)."""
     _start(bar, "robot")
     arm, config = load_arm(args)
     from hydromanip.physics.joint_motion import JointLog
@@ -132,18 +133,18 @@ def motion(args: argparse.Namespace, bar: StagedBar | None = None) -> Motion:
     own = path_from_args(args, arm)
     trail = getattr(args, "trail", 0)  # reproduce reuses this analysis and draws no scene
     if isinstance(own, JointLog):
-        return _log_motion(args, arm, config, task, own)
+        return _log_motion(args, arm, config, task, own, whole)
     path: TaskPath
     source: dict
     if own is not None:
         path, source = own, {"path": own.source, "closed": own.periodic, "rate_Hz": own.rate}
-        run_budget(path.laps * float(path.samples_per_lap), arm.n, trail, OWN_PATH_SIZES).check(
-            memory_limit(args)
-        )
+        samples = path.laps * float(path.samples_per_lap)
+        budget = run_budget(samples, arm.n, trail, OWN_PATH_SIZES, _chunk(samples, whole))
+        budget.check(memory_limit(args))
     else:
         circle, center_given, radius_given = circle_of_options(args, config)
         samples = circle.laps * float(circle.samples_per_lap)  # the circle checked its numbers
-        run_budget(samples, arm.n, trail).check(memory_limit(args))
+        run_budget(samples, arm.n, trail, chunk=_chunk(samples, whole)).check(memory_limit(args))
         _start(bar, "placement")
         circle, placement = place_from_options(arm, task, circle, center_given, radius_given)
         if placement is not None and not args.quiet:
@@ -159,15 +160,27 @@ def motion(args: argparse.Namespace, bar: StagedBar | None = None) -> Motion:
     return Motion(arm, summary_config, path, len(traj.t), lambda n: trajectory_chunks(traj, n))
 
 
-def _log_motion(args, arm, config, task, log) -> Motion:
+def _chunk(samples: float, whole: bool) -> float | None:
+    """The samples analysed at once (None: all of them) of a run of ``samples``."""
+    from hydromanip.studies.stream import chunk_size
+
+    return None if whole else chunk_size(int(min(samples, 2**62)))
+
+
+def _log_motion(args, arm, config, task, log, whole: bool) -> Motion:
     """The :class:`Motion` of a joint log, resampled at --rate if given, else as logged."""
-    from hydromanip.physics.joint_motion import log_motion_chunks
+    from hydromanip.physics.joint_motion import log_motion_chunks, resampled
     from hydromanip.studies.budget import OWN_PATH_SIZES, run_budget
 
     rate = log_rate(args)
     samples = len(log.t) if rate is None else (log.t[-1] - log.t[0]) * rate + 1
     trail = getattr(args, "trail", 0)
-    run_budget(samples, arm.n, trail, OWN_PATH_SIZES).check(memory_limit(args))
+    columns = sum(a.shape[1] for a in (log.q, log.dq, log.ddq) if a is not None)
+    columns += len(log.pA) + len(log.pB)
+    splined = len(log.t) * columns if resampled(log.t, rate) else 0
+    chunk = _chunk(samples, whole)
+    budget = run_budget(samples, arm.n, trail, OWN_PATH_SIZES, chunk, splined)
+    budget.check(memory_limit(args))
     lm = log_motion_chunks(arm, log, rate, task)
     source = {"joint_trajectory": log.source, "joint_units": args.joint_units}
     summary_config = run_config(args, arm, config, task, **source)
@@ -184,7 +197,7 @@ def analyse(args: argparse.Namespace) -> tuple[Result, dict]:
     from hydromanip.studies.checks import check_result
     from hydromanip.studies.pipeline import analyse_trajectory, concatenate
 
-    m = motion(args)
+    m = motion(args, whole=True)
     parts = [
         analyse_trajectory(m.arm, m.path, traj, args.power_pressure, measured)
         for traj, measured in m.chunks(m.samples)

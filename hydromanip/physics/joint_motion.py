@@ -179,18 +179,31 @@ class _Grid:
         return col(self.times(lo, hi)) if self.t is None else col[lo:hi]
 
 
+def _rates(t: np.ndarray, rate: float | None) -> tuple[float, bool]:
+    """(the median rate [Hz] of the times ``t`` [s], True if the log is analysed as logged:
+    uniform, at ``rate`` or with no rate asked for)."""
+    step = np.diff(t)
+    median = float(np.median(step))
+    uniform = np.ptp(step) <= UNIFORM_RTOL * median
+    return 1.0 / median, bool(uniform and (rate is None or abs(rate * median - 1) <= UNIFORM_RTOL))
+
+
+def resampled(t: np.ndarray, rate: float | None) -> bool:
+    """True if a joint log of times ``t`` [s] is resampled for the analysis at ``rate`` [Hz]
+    (None: as logged): irregular, or another rate asked for (its splines then hold the log)."""
+    return not _rates(np.asarray(t, float), rate)[1]
+
+
 def _grid(t: np.ndarray, arrays: dict[str, np.ndarray], rate: float | None) -> _Grid:
     """The log on a uniform grid from t[0] at ``rate`` [Hz] (default the median rate), each
     array by a not-a-knot cubic spline (scipy.interpolate.CubicSpline, built once over the
     whole log); the arrays as they are where the log is already uniform at that rate."""
     from scipy.interpolate import CubicSpline  # heavy and optional: see the module docstring
 
-    step = np.diff(t)
-    log_rate = 1.0 / float(np.median(step))
+    log_rate, keep = _rates(t, rate)
     rate = log_rate if rate is None else float(rate)
-    uniform = np.ptp(step) <= UNIFORM_RTOL * np.median(step)
     t0 = float(t[0])
-    if uniform and abs(rate / log_rate - 1) <= UNIFORM_RTOL:
+    if keep:
         return _Grid(len(t), log_rate, log_rate, t0, t, arrays)
     n = math.floor((t[-1] - t[0]) * rate * (1 + 1e-12)) + 1
     splines = {k: CubicSpline(t, a, axis=0) for k, a in arrays.items()}

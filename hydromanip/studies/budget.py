@@ -20,11 +20,21 @@ from dataclasses import dataclass
 
 from hydromanip.errors import ConfigError
 
-#: Peak bytes per path sample and per joint of a run: ~1.6 kB per sample on the 3-joint arm
-#: (peak resident memory of ``run`` 188 MB, 396 MB and 1.83 GB at 4000, 10^5 and 10^6
-#: samples; the figure processes draw at most 20000 samples, so their memory is in
+#: Peak bytes per path sample and per joint of a run analysed whole (reproduce, an optimize
+#: evaluation) or of one chunk of a streamed run: ~1.6 kB per sample on the 3-joint arm (peak
+#: resident memory of ``run`` as one whole result: 188 MB, 396 MB and 1.83 GB at 4000, 10^5
+#: and 10^6 samples; the figure processes draw at most 20000 samples, so their memory is in
 #: BASE_BYTES), rounded up.
-RUN_BYTES_PER_SAMPLE_JOINT = 700
+RESULT_BYTES_PER_SAMPLE_JOINT = 700
+#: Peak bytes per path sample and per joint that a streamed run holds beyond its chunk: the
+#: joint log or the tracked path, and the analysis of the ranked columns one group at a time
+#: (docs/performance.md, "Memory of a long run": 98 B a sample from 10^6 to 10^7 samples of
+#: a joint log on the 3-joint arm), rounded up.
+STREAM_BYTES_PER_SAMPLE_JOINT = 60
+#: Peak bytes per value that the splines of a resampled joint log hold (a value: one row of
+#: one column of q, dq, ddq, pA, pB): the cubic's four float64 coefficients, rounded up
+#: (a 10^6-row log resampled at 400 Hz: +120 MB over the log analysed as logged).
+SPLINE_BYTES_PER_VALUE = 40
 #: Seconds per path sample and per joint of a run (~40 us per sample on the 3-joint arm: 39 s
 #: at 10^6 samples), rounded up.
 RUN_SECONDS_PER_SAMPLE_JOINT = 2e-5
@@ -133,18 +143,32 @@ CIRCLE_SIZES, OWN_PATH_SIZES = ("rate", "period", "laps"), ("rate",)
 
 
 def run_budget(
-    samples: float, joints: int, trail: float = 0, sizes: tuple[str, ...] = CIRCLE_SIZES
+    samples: float,
+    joints: int,
+    trail: float = 0,
+    sizes: tuple[str, ...] = CIRCLE_SIZES,
+    chunk: float | None = None,
+    spline_values: float = 0,
 ) -> Budget:
     """The cost of a run of ``samples`` path samples (laps x period x rate, a float so that an
     absurd product cannot overflow) of a ``joints``-joint arm with ``trail`` trail frames;
-    ``sizes`` names the parameters that set the samples (for the message's options)."""
+    ``sizes`` names the parameters that set the samples (for the message's options).
+
+    Analysed in chunks of ``chunk`` samples (None: the whole run at once), a run costs one
+    chunk as a whole result plus :data:`STREAM_BYTES_PER_SAMPLE_JOINT` a sample; a resampled
+    joint log's splines hold ``spline_values`` values."""
     per = max(joints, 1)
     what = f"{_count(samples)} path samples of a {joints}-joint arm"
     if trail:
         what += f" and {_count(trail)} trail ellipsoids"
+    if chunk is None:
+        held = samples * per * RESULT_BYTES_PER_SAMPLE_JOINT
+    else:
+        held = min(samples, chunk) * per * RESULT_BYTES_PER_SAMPLE_JOINT
+        held += samples * per * STREAM_BYTES_PER_SAMPLE_JOINT
     return Budget(
         what,
-        BASE_BYTES + samples * per * RUN_BYTES_PER_SAMPLE_JOINT + trail * TRAIL_BYTES_PER_FRAME,
+        BASE_BYTES + held + spline_values * SPLINE_BYTES_PER_VALUE + trail * TRAIL_BYTES_PER_FRAME,
         samples * per * RUN_SECONDS_PER_SAMPLE_JOINT + trail * TRAIL_SECONDS_PER_FRAME,
         (*sizes, "trail") if trail else sizes,
     )
@@ -175,7 +199,7 @@ def optimize_budget(
 ) -> Budget:
     """The cost of a placement search of at most ``evaluations`` evaluations of
     ``samples_per_evaluation`` samples each, ``workers`` of them at a time."""
-    per = max(joints, 1) * RUN_BYTES_PER_SAMPLE_JOINT
+    per = max(joints, 1) * RESULT_BYTES_PER_SAMPLE_JOINT
     return Budget(
         f"a search of up to {_count(evaluations)} evaluations of {_count(samples_per_evaluation)} "
         "samples",
