@@ -267,28 +267,34 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def shell_timing(cmd: list[str], repeats: int) -> dict:
+def shell_timing(cmd: list[str], repeats: int, root: Path = ROOT) -> dict:
     """Median wall time [s] of a command (imports and file writing included), and the median
     CPU time [s] of its processes (the figure processes included): on a loaded machine the
-    CPU time is the steadier figure."""
+    CPU time is the steadier figure. It runs in ``root``, whose hydromanip it imports."""
     times, cpu = [], []
+    env = os.environ | {"PYTHONPATH": str(root)}
     for _ in range(repeats):
         t, c = time.perf_counter(), _children_cpu()
         subprocess.run(
-            cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            cmd,
+            check=True,
+            cwd=root,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
         )
         times.append(time.perf_counter() - t)
         cpu.append(_children_cpu() - c)
     return {"seconds": float(np.median(times)), "runs": times, "cpu_seconds": float(np.median(cpu))}
 
 
-def run_command(extra: list[str], repeats: int) -> dict:
-    """Median wall time [s] of ``run_circle.py --no-viewer`` with ``extra`` options (every
-    file written), its samples (the rows of timeseries.csv) and the size of its standalone
-    page [bytes]."""
+def run_command(extra: list[str], repeats: int, root: Path = ROOT) -> dict:
+    """Median wall time [s] of ``run_circle.py --no-viewer`` of the checkout ``root`` with
+    ``extra`` options (every file written), its samples (the rows of timeseries.csv) and the
+    size of its standalone page [bytes]."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "scripts/run_circle.py", "--no-viewer", "--quiet", "--out", tmp]
-        out = shell_timing([*cmd, *extra], repeats)
+        out = shell_timing([*cmd, *extra], repeats, root)
         summary = json.loads((Path(tmp) / "summary.json").read_text())
         out["samples"] = int(summary["samples"])
         out["page_bytes"] = (Path(tmp) / "ellipsoids.html").stat().st_size
@@ -358,34 +364,64 @@ def memory_costs(rows: list[int]) -> list[dict]:
     return out
 
 
-def command_costs(repeats: int, quick: bool) -> dict:
+def _per_extra_sample(short: dict, long: dict) -> dict:
+    extra = long["samples"] - short["samples"]
+    return {
+        "us_per_extra_sample": 1e6 * (long["seconds"] - short["seconds"]) / extra,
+        "cpu_us_per_extra_sample": 1e6 * (long["cpu_seconds"] - short["cpu_seconds"]) / extra,
+    }
+
+
+def _alternating(trees: dict[str, Path], laps: int, repeats: int) -> dict[str, dict]:
+    """The default circle and ``laps`` laps of each checkout of ``trees``, the checkouts in
+    turn (in reverse order every other round, so a slow spell of the machine hits all), then
+    the medians of each."""
+    runs: dict[str, dict[str, list[dict]]] = {name: {"short": [], "long": []} for name in trees}
+    names = list(trees)
+    for r in range(repeats):
+        for name in names if r % 2 == 0 else names[::-1]:
+            runs[name]["short"].append(run_command([], 1, trees[name]))
+            runs[name]["long"].append(run_command(["--laps", str(laps)], 1, trees[name]))
+
+    def median(parts: list[dict]) -> dict:
+        out = dict(parts[0])
+        for key in ("seconds", "cpu_seconds"):
+            out[key] = float(np.median([p[key] for p in parts]))
+        out["runs"] = [p["seconds"] for p in parts]
+        return out
+
+    out = {}
+    for name, got in runs.items():
+        short, long = median(got["short"]), median(got["long"])
+        out[name] = short | {"long": long, **_per_extra_sample(short, long)}
+    return out
+
+
+def command_costs(repeats: int, quick: bool, baseline: Path | None = None) -> dict:
     """The whole command as a user meets it: the default circle (2 laps, 4000 samples), a
     long run (50 laps, 10^5 samples; 10 laps with ``--quick``) and, from the two, the cost of
-    each extra sample end to end; the standalone page of the paper's arm and of ur5."""
+    each extra sample end to end; the standalone page of the paper's arm and of ur5. With a
+    ``baseline`` checkout, its command is timed in alternation with this one's."""
     laps = 10 if quick else 50
-    short, long = run_command([], repeats), run_command(["--laps", str(laps)], repeats)
-    extra = long["samples"] - short["samples"]
-    per_sample = (long["seconds"] - short["seconds"]) / extra
-    cpu_per_sample = (long["cpu_seconds"] - short["cpu_seconds"]) / extra
+    trees = {"this": ROOT} | ({"baseline": baseline} if baseline else {})
+    timed_trees = _alternating(trees, laps, repeats)
+    for name, got in timed_trees.items():
+        label = "run_circle.py" if name == "this" else f"baseline {baseline}: run_circle.py"
+        long = got["long"]
+        print(
+            f"{label} --no-viewer (default circle): {got['seconds']:.2f} s wall, "
+            f"{got['cpu_seconds']:.2f} s CPU; --laps {laps} ({long['samples']} samples): "
+            f"{long['seconds']:.2f} s wall, {got['us_per_extra_sample']:.1f} us per extra "
+            f"sample end to end ({long['cpu_seconds']:.2f} s CPU, "
+            f"{got['cpu_us_per_extra_sample']:.1f} us of CPU per extra sample)"
+        )
+    short = timed_trees["this"]
     ur5 = run_command(["--robot", "ur5"], 1)
-    print(
-        f"run_circle.py --no-viewer (default circle): {short['seconds']:.2f} s wall, "
-        f"{short['cpu_seconds']:.2f} s CPU"
-    )
-    print(
-        f"run_circle.py --no-viewer --laps {laps} ({long['samples']} samples): "
-        f"{long['seconds']:.2f} s wall, {1e6 * per_sample:.1f} us per extra sample end to end "
-        f"({long['cpu_seconds']:.2f} s CPU, {1e6 * cpu_per_sample:.1f} us of CPU per extra sample)"
-    )
     print(
         f"standalone page: paper's arm {short['page_bytes'] / 1e6:.2f} MB, "
         f"ur5 {ur5['page_bytes'] / 1e6:.2f} MB"
     )
-    costs = {
-        "us_per_extra_sample": 1e6 * per_sample,
-        "cpu_us_per_extra_sample": 1e6 * cpu_per_sample,
-    }
-    return short | {"long": long, **costs, "ur5": ur5}
+    return short | {"ur5": ur5, "baseline": timed_trees.get("baseline")}
 
 
 FRESH_SNIPPET = """
@@ -488,6 +524,12 @@ def main(argv=None) -> int:
         "--fresh",
         action="store_true",
         help="also time one whole analysis per size in a fresh process (fresh memory)",
+    )
+    p.add_argument(
+        "--baseline",
+        type=Path,
+        help="a checkout of another commit (git worktree add DIR COMMIT) whose run_circle.py "
+        "is timed in alternation with this one's",
     )
     p.add_argument(
         "--memory",
@@ -661,7 +703,7 @@ def main(argv=None) -> int:
         print(f"hydromanip map ({n_cmd}, files included): {maps['command']['seconds']:.2f} s wall")
         report["map"] = maps
     if not args.no_cli:
-        report["run_circle"] = command_costs(min(3, args.repeats), args.quick)
+        report["run_circle"] = command_costs(min(3, args.repeats), args.quick, args.baseline)
     if args.fresh:
         report["fresh_process"] = fresh_process_rates(sizes)
     if args.json:

@@ -1,7 +1,7 @@
 """Write a long joint log for the memory and time measurements of docs/performance.md: the
 example arm's log (``examples/hydraulic_arm_3dof_log.csv``, one 4 s lap at 100 Hz) resampled
 at 500 Hz by a periodic cubic spline of each column and repeated lap after lap for ``--rows``
-rows (10^7 rows: 5.6 h, a working day of a robot's log, ~1.1 GB). The file is made for a
+rows (10^7 rows: 5.6 h, a working day of a robot's log, ~1.8 GB). The file is made for a
 measurement, not kept in the repository.
 
     python scripts/make_long_log.py OUT.csv [--rows 10000000] [--rate 500]
