@@ -6,6 +6,7 @@ feasibility of each k."""
 from __future__ import annotations
 
 import math
+import tracemalloc
 import weakref
 from collections.abc import Mapping
 from dataclasses import replace
@@ -175,3 +176,33 @@ def test_the_summary_reads_a_long_runs_ranked_columns_one_group_at_a_time(arm, m
     counting = _Counting(run.ranked)
     assert summarise(replace(run, ranked=counting), {}) == expected
     assert counting.most <= 3  # the power, a column, and the copy being read into its row
+
+
+def _traced_peak(arm, laps: int, spill) -> tuple[int, int]:
+    """(samples, tracemalloc's peak [bytes]) of analyse_chunks over a tracked circle of
+    ``laps`` laps, the trajectory made before the tracing starts."""
+    circle = Circle(laps=laps)
+    traj = track(arm, circle)
+    tracemalloc.start()
+    try:
+        analyse_chunks(
+            arm, circle, len(traj.t), lambda size: trajectory_chunks(traj, size), spill=spill,
+            chunk=8000,
+        )  # fmt: skip
+        return len(traj.t), tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_a_spilled_runs_memory_does_not_grow_with_its_samples(arm, tmp_path):
+    """Four times the samples (40000 against 160000, both shown as 20000 samples) raise the
+    traced peak of a spilled run by less than one float a sample: what grows is the
+    bookkeeping of each chunk (~10 kB: ~1.3 bytes a sample at 8000-sample chunks), not the
+    samples (numpy's allocations are traced, so no buffer escapes the count). Kept in memory,
+    the 19 ranked columns alone would be 152 bytes a sample."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    n_short, short = _traced_peak(arm, 20, tmp_path / "a")
+    n_long, long = _traced_peak(arm, 80, tmp_path / "b")
+    assert n_long == 4 * n_short
+    assert long - short < 8 * (n_long - n_short)
