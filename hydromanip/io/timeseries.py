@@ -112,7 +112,8 @@ class _CsvRows:
 class _ParquetRows:
     """A parquet file by :class:`pyarrow.parquet.ParquetWriter`: float64 columns named as the
     first chunk's, one row group per chunk (pyarrow cuts a chunk of more than 2^20 rows into
-    several)."""
+    several), plain-encoded (a run's floats seldom repeat: dictionary encoding cost ~5x the
+    CPU and made the file larger; docs/performance.md)."""
 
     def __init__(self, fh: BinaryIO, stop: threading.Event | None, name: str):
         self._fh = fh
@@ -122,7 +123,8 @@ class _ParquetRows:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        self._writer = pq.ParquetWriter(self._fh, pa.schema([(k, pa.float64()) for k in names]))
+        schema = pa.schema([(k, pa.float64()) for k in names])
+        self._writer = pq.ParquetWriter(self._fh, schema, use_dictionary=False)
 
     def write(self, names: list[str], columns: Mapping, rows: int) -> None:
         self._writer.write_table(_table(names, columns))
