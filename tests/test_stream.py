@@ -5,7 +5,6 @@ feasibility of each k."""
 
 from __future__ import annotations
 
-import math
 import tracemalloc
 import weakref
 from collections.abc import Mapping
@@ -30,33 +29,12 @@ from hydromanip.studies.stream import (
     trajectory_chunks,
 )
 from hydromanip.studies.summary import summarise
-
-#: A chunked run's sums differ from the whole run's in their order only: each of up to ~10^4
-#: terms is rounded once more per chunk boundary, so 1e-12 of the largest term bounds the
-#: difference with a margin of ~10^2 on any CPU. Extremes, counts and margins are exact.
-RTOL = 1e-12
+from tests.summaries import assert_summaries_close
 
 
 @pytest.fixture(scope="module")
 def arm():
     return build_arm(load_robot(), load_actuators(DEFAULT_ACTUATORS))
-
-
-def _close(a, b, path=""):
-    """Every number of two summaries equal to RTOL (relative to its magnitude, or absolute
-    for numbers below 1e-9 of the run's scale), the rest identical."""
-    if isinstance(a, dict):
-        assert a.keys() == b.keys(), path
-        for k in a:
-            _close(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, list):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _close(x, y, f"{path}[{i}]")
-    elif isinstance(a, float) and isinstance(b, float):
-        assert math.isclose(a, b, rel_tol=RTOL, abs_tol=1e-9), (path, a, b)
-    else:
-        assert a == b, (path, a, b)
 
 
 def _whole_and_chunked(arm, circle, chunk):
@@ -72,7 +50,7 @@ def _whole_and_chunked(arm, circle, chunk):
 def test_any_chunking_gives_the_summary_of_the_whole_run(arm, chunk):
     circle = Circle(laps=1, rate=1000.0)  # 4000 samples
     whole, chunked = _whole_and_chunked(arm, circle, chunk)
-    _close(summarise(whole, {}), summarise(chunked, {}))
+    assert_summaries_close(summarise(whole, {}), summarise(chunked, {}))
 
 
 @pytest.mark.parametrize("kind", ["fixed_pump", "electric"])
@@ -87,7 +65,7 @@ def test_a_drive_sized_from_its_task_is_sized_from_the_whole_run(arm, kind):
     assert a["sized"] and len(a["sized"]) == len(b["sized"])
     for line_a, line_b in zip(a["sized"], b["sized"], strict=True):
         assert line_a == line_b  # printed to 4-6 digits: the roundings agree
-    _close(a, b)
+    assert_summaries_close(a, b)
 
 
 def test_spilled_ranked_columns_are_the_columns_of_the_run(arm, tmp_path):

@@ -5,7 +5,6 @@ columns left behind."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -14,26 +13,10 @@ import pytest
 from hydromanip.cli import main
 from hydromanip.io.timeseries import read_timeseries
 from hydromanip.studies import stream
+from tests.summaries import RTOL, assert_summaries_close
 
 ROOT = Path(__file__).resolve().parent.parent
 LOG = ROOT / "examples" / "hydraulic_arm_3dof_log.csv"
-#: As tests/test_stream.py: a chunked run's sums differ in their order only.
-RTOL = 1e-12
-
-
-def _numbers_close(a, b, path=""):
-    if isinstance(a, dict):
-        assert a.keys() == b.keys(), path
-        for k in a:
-            _numbers_close(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, list):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _numbers_close(x, y, f"{path}[{i}]")
-    elif isinstance(a, float) and isinstance(b, float):
-        assert math.isclose(a, b, rel_tol=RTOL, abs_tol=1e-9), (path, a, b)
-    else:
-        assert a == b, (path, a, b)
 
 
 def _run(out: Path, *extra: str) -> dict:
@@ -52,7 +35,7 @@ def test_a_run_in_chunks_writes_what_a_run_at_once_writes(tmp_path, monkeypatch,
     one = _run(tmp_path / "one", "--format", fmt, *extra)
     monkeypatch.setattr(stream, "CHUNK_SAMPLES", chunk)
     many = _run(tmp_path / "many", "--format", fmt, *extra)
-    _numbers_close(one, many)
+    assert_summaries_close(one, many)
     a = read_timeseries(tmp_path / "one" / f"timeseries.{fmt}")
     b = read_timeseries(tmp_path / "many" / f"timeseries.{fmt}")
     assert list(a) == list(b)
