@@ -287,3 +287,15 @@ def test_path_and_joint_trajectory_exclude_each_other(tmp_path, capsys):
         main(["run", "--path", "a.csv", "--joint-trajectory", "b.csv"])
     err = capsys.readouterr().err
     assert exc.value.code == 2 and err.count("\n") == 1 and "not allowed with" in err
+
+
+@pytest.mark.parametrize("rate", [[], ["--rate", "400"]])
+def test_a_one_row_log_is_one_line_and_exit_2(tmp_path, capsys, rate):
+    """Before the work budget looks at the log's rate: one row has no step to take it from."""
+    log = tmp_path / "one.csv"
+    log.write_text("t,joint1,joint2,joint3\n0,0.1,0.2,0.3\n")
+    argv = ["run", "--no-viewer", "--quiet", "--joint-trajectory", str(log), *rate]
+    code = main([*argv, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "at least 2 rows, got 1" in err[0], err
+    assert not (tmp_path / "o").exists()

@@ -189,9 +189,11 @@ def _rates(t: np.ndarray, rate: float | None) -> tuple[float, bool]:
 
 
 def resampled(t: np.ndarray, rate: float | None) -> bool:
-    """True if a joint log of times ``t`` [s] is resampled for the analysis at ``rate`` [Hz]
-    (None: as logged): irregular, or another rate asked for (its splines then hold the log)."""
-    return not _rates(np.asarray(t, float), rate)[1]
+    """True if a joint log of increasing times ``t`` [s] is resampled for the analysis at
+    ``rate`` [Hz] (None: as logged): irregular, or another rate asked for (its splines then
+    hold the log). False for fewer than 2 times, which :func:`log_motion_chunks` refuses."""
+    t = np.asarray(t, float)
+    return len(t) >= 2 and not _rates(t, rate)[1]
 
 
 def _grid(t: np.ndarray, arrays: dict[str, np.ndarray], rate: float | None) -> _Grid:
