@@ -325,9 +325,14 @@ class RateLaw:
         return apply_inverse(damped_inverse(kin.J), self._rhs(kin, ref), self._posture(Q))
 
     def motion(self, Q: np.ndarray, ref: Reference) -> Motion:
-        """dq, ddq, the damped samples and the position error at every sample of ``Q``."""
-        parts = [self._motion(Q[sl], ref.at(sl)) for sl in chunks(len(Q), CHUNK)]
-        return Motion(*(np.concatenate(field) for field in zip(*parts, strict=True)))
+        """dq, ddq, the damped samples and the position error at every sample of ``Q``,
+        chunk by chunk into arrays made once (no list of parts to join)."""
+        n, nv = Q.shape[0], self.arm.model.nv
+        out = Motion(np.empty((n, nv)), np.empty((n, nv)), np.empty(n, bool), np.empty(n))
+        for sl in chunks(n, CHUNK):
+            for whole, part in zip(out, self._motion(Q[sl], ref.at(sl)), strict=True):
+                whole[sl] = part
+        return out
 
     def _motion(self, Q: np.ndarray, ref: Reference) -> Motion:
         kin = self._kinematics(Q)

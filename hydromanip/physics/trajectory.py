@@ -546,6 +546,7 @@ def track(
     if Q is None:
         Q = rk4.integrate(q0, fine_nodes, path.laps, (_SEED_SHARE if exact else 0.0, 1.0))
     motion = law.motion(Q, ref)
+    del ref  # the task rows' references: x_ref and dx_ref are the path's own
     x_ref, dx_ref, _ = path.reference(t)
     _diagnose(path, gain, motion, t, x_ref, float(np.diff(fine_nodes).max()) / path.rate)
     return JointTrajectory(
