@@ -28,8 +28,9 @@ from hydromanip.errors import ConfigError
 RESULT_BYTES_PER_SAMPLE_JOINT = 700
 #: Peak bytes per path sample and per joint that a streamed run holds beyond its chunk: the
 #: joint log or the tracked path, and the analysis of the ranked columns one group at a time
-#: (docs/performance.md, "Memory of a long run": 98 B a sample from 10^6 to 10^7 samples of
-#: a joint log on the 3-joint arm), rounded up.
+#: (docs/performance.md, "Memory of a long run": from 10^6 to 10^7 samples on the 3-joint
+#: arm, 98 B a sample of a joint log and 161 B of a circle, which holds its tracked path),
+#: rounded up.
 STREAM_BYTES_PER_SAMPLE_JOINT = 60
 #: Peak bytes per value that the splines of a resampled joint log hold (a value: one row of
 #: one column of q, dq, ddq, pA, pB): the cubic's four float64 coefficients, rounded up
