@@ -21,7 +21,9 @@ With ``--hostile N``, N cases of each hostile class (issue 16, docs/errors.md) f
 - ``outputs``: a device (as root), FIFO, socket, directory or symbolic link where a file is
   written: refused with an OutputError, the target unchanged, nothing left beside it;
 - ``signals``: ``hydromanip run`` in its own process, SIGTERM or SIGHUP at a random moment:
-  exit 0 (finished first), 143 or 129 with one line, no staging folder, no process left.
+  exit 0 (finished first), 143 or 129 with one line, no staging folder, no process left; or
+  the signal's default action, silent, before the handler (nothing written) or after the
+  command returned (the new set complete), as docs/errors.md says.
 
 Usage::
 
@@ -419,6 +421,14 @@ def signal_case(i: int, rng: random.Random, tmp: Path) -> dict:
         # the signal came while the interpreter started, before the command installed its
         # handler (~0.5 s): the default action ends it, with nothing printed or written
         return {"outcome": "error", "class": f"killed by {name} before the handler"}
+    complete = (out / "summary.json").is_file() and not staging
+    done = f"hydromanip: terminated by {name}; the results in {out}/ are complete\n"
+    if complete and proc.returncode == code and stderr == done:
+        # the signal came after the new set was moved in (docs/errors.md): it stays whole
+        return {"outcome": "error", "class": f"{name} after the commit", "message": done.strip()}
+    if complete and proc.returncode == -sig and not stderr:
+        # after the command returned, its handler gone: the default action, the set whole
+        return {"outcome": "error", "class": f"killed by {name} after the command"}
     if proc.returncode != code or stderr != want:
         return {
             "outcome": "failure",
