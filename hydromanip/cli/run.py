@@ -264,13 +264,11 @@ def run(args: argparse.Namespace) -> int:
     run's shown samples."""
     from hydromanip._progress import StagedBar
     from hydromanip.cli._process import figure_pool
-    from hydromanip.io.output import check_values, check_writable, result_set, write_json
+    from hydromanip.io.output import check_values, check_writable, result_set
     from hydromanip.io.timeseries import TimeseriesWriter, timeseries_name
-    from hydromanip.physics import joint_motion
     from hydromanip.studies.checks import check_result
-    from hydromanip.studies.stream import analyse_chunks, chunk_size
+    from hydromanip.studies.stream import chunk_size
     from hydromanip.studies.summary import format_summary, summarise
-    from hydromanip.viz import plots
 
     check_viewer_options(args)
     # fail before the long computation, creating nothing
@@ -281,62 +279,79 @@ def run(args: argparse.Namespace) -> int:
     with bar, figure_pool() as pool:
         m = motion(args, bar)
         _start(bar, "analysis")
-        check = _FiniteColumns()
         with (
             # all files or none: earlier results survive any failure
             result_set(out, "run", args.replace) as stage,
             _spill(out, m.samples > chunk_size(m.samples)) as spill,
+            TimeseriesWriter(stage / timeseries_name(args.format), args.format) as writer,
         ):
-            with TimeseriesWriter(stage / timeseries_name(args.format), args.format) as writer:
-
-                def sink(columns: dict) -> None:
-                    check(columns)
-                    writer.write(columns)
-
-                tracked = not isinstance(m.path, joint_motion.LogTiming)  # the first half
-                start = 0.5 if tracked else 0.0
-                progress = _scaled(bar, start, 1.0 - start)
-                run_ = analyse_chunks(
-                    m.arm, m.path, m.samples, m.chunks, args.power_pressure, sink, spill, progress
-                )
-                check_result(run_, strict=args.strict)
-                bar.start("files and figures")
-                config = m.config
-                del m  # a joint log's arrays go before the analysis of the whole run
-                summary = summarise(run_, config)
+            run_ = _streamed(args, m, bar, writer, spill)
+            check_result(run_, strict=args.strict)
+            bar.start("files and figures")
+            config = m.config
+            del m  # a joint log's arrays go before the analysis of the whole run
+            summary = summarise(run_, config)
             check_values({}, summary)  # before the commit, as the text is
             text = format_summary(summary)
-            shown = run_.shown
-            columns = shown.columns()
-            built: list[Scene] = []
-
-            def write_the_rest() -> None:  # while the figure processes draw
-                write_json(stage / "summary.json", summary)
-                bar.update(1)
-                if shown.measured:
-                    from hydromanip.viz.log_plots import write_measured_pressures
-
-                    joints = [a.joint for a in shown.arm.actuators]
-                    write_measured_pressures(stage / "figures", columns, shown.measured, joints)
-                built.append(scene(args, stage, shown))
-                bar.update(2)
-
-            try:
-                plots.write_figures(
-                    columns,
-                    stage / "figures",
-                    analysis=summary["analysis"],
-                    executor=pool,
-                    meanwhile=write_the_rest,
-                )
-            except BaseException:  # Ctrl-C, an error: no figure process may write into the
-                if pool is not None:  # staging folder once it is removed, so end them first
-                    pool.shutdown(wait=True, cancel_futures=True)
-                raise
+            built = _files_and_figures(args, stage, pool, bar, summary, run_.shown)
     if not args.quiet:
         print(text)
         print(f"results written to {out}/")
-    return show(args, out, built[0])
+    return show(args, out, built)
+
+
+def _streamed(args, m: Motion, bar, writer, spill: Path | None):
+    """The :class:`~hydromanip.studies.stream.Run` of the motion ``m``, each chunk's columns
+    checked (:class:`_FiniteColumns`) and written by ``writer`` as they are made."""
+    from hydromanip.physics.joint_motion import LogTiming
+    from hydromanip.studies.stream import analyse_chunks
+
+    check = _FiniteColumns()
+
+    def sink(columns: dict) -> None:
+        check(columns)
+        writer.write(columns)
+
+    start = 0.0 if isinstance(m.path, LogTiming) else 0.5  # a tracked path: the second half
+    progress = _scaled(bar, start, 1.0 - start)
+    return analyse_chunks(
+        m.arm, m.path, m.samples, m.chunks, args.power_pressure, sink, spill, progress
+    )
+
+
+def _files_and_figures(args, stage: Path, pool, bar, summary: dict, shown) -> Scene:
+    """summary.json, the figures (drawn by ``pool``'s processes), the measured pressures'
+    figure of a log, and the scene, of the ``shown`` samples into ``stage``; the scene."""
+    from hydromanip.io.output import write_json
+    from hydromanip.viz import plots
+
+    columns = shown.columns()
+    built: list[Scene] = []
+
+    def write_the_rest() -> None:  # while the figure processes draw
+        write_json(stage / "summary.json", summary)
+        bar.update(1)
+        if shown.measured:
+            from hydromanip.viz.log_plots import write_measured_pressures
+
+            joints = [a.joint for a in shown.arm.actuators]
+            write_measured_pressures(stage / "figures", columns, shown.measured, joints)
+        built.append(scene(args, stage, shown))
+        bar.update(2)
+
+    try:
+        plots.write_figures(
+            columns,
+            stage / "figures",
+            analysis=summary["analysis"],
+            executor=pool,
+            meanwhile=write_the_rest,
+        )
+    except BaseException:  # Ctrl-C, an error: no figure process may write into the
+        if pool is not None:  # staging folder once it is removed, so end them first
+            pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    return built[0]
 
 
 @contextlib.contextmanager

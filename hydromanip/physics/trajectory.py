@@ -441,6 +441,34 @@ def _polish(rk4: _Integrator, q0: np.ndarray, ref: Reference, gain: float) -> np
     return _exact_ik(rk4.law.arm, seed, ref.x, list(rk4.law.task.rows), solved)
 
 
+def _positions(
+    law: RateLaw,
+    path: Path,
+    t: np.ndarray,
+    q0: np.ndarray | None,
+    fine_nodes: np.ndarray,
+    polish: bool,
+    progress: Callable[[float], None] | None,
+) -> tuple[np.ndarray, Reference]:
+    """(q at every sample time ``t`` [s], the task rows' reference there): the exact inverse
+    kinematics seeded by a coarse RK4 pass (:func:`_polish`) where the task is square and
+    position only and ``polish`` is set, else, or where that fails, RK4 of ``law`` at
+    ``fine_nodes``."""
+    arm, task = law.arm, law.task
+    # a square position task has a batch chain: q is a plain vector where nq == nv
+    exact = polish and square_position(arm, task) and arm.model.nq == arm.model.nv
+    q0, start_only = _start(arm, path, task, q0, exact)
+    R0 = EndEffector(arm)(q0)[1].copy()
+    ref = reference(path, task, t, R0)
+    rk4 = _Integrator(law, path, R0, _Progress(progress))
+    Q = _polish(rk4, q0, ref, law.gain) if exact else None
+    if exact and start_only and (Q is None or not within_limits(arm, Q)):
+        Q, q0 = None, check_reachable(arm, path, task.rows)  # its start and its messages
+    if Q is None:
+        Q = rk4.integrate(q0, fine_nodes, path.laps, (_SEED_SHARE if exact else 0.0, 1.0))
+    return Q, ref
+
+
 # --- the failure diagnosis ---------------------------------------------------------------------
 
 
@@ -533,18 +561,8 @@ def track(
         per_step = samples_per_step(arm, path)
     fine_nodes = _step_nodes(path.samples_per_lap, max(1, int(per_step))).astype(float)
     law = RateLaw(arm, task, gain)
-    # a square position task has a batch chain: q is a plain vector where nq == nv
-    exact = polish and square_position(arm, task) and arm.model.nq == arm.model.nv
-    q0, start_only = _start(arm, path, task, q0, exact)
     t = path.times()
-    R0 = EndEffector(arm)(q0)[1].copy()
-    ref = reference(path, task, t, R0)
-    rk4 = _Integrator(law, path, R0, _Progress(progress))
-    Q = _polish(rk4, q0, ref, gain) if exact else None
-    if exact and start_only and (Q is None or not within_limits(arm, Q)):
-        Q, q0 = None, check_reachable(arm, path, task.rows)  # its start and its messages
-    if Q is None:
-        Q = rk4.integrate(q0, fine_nodes, path.laps, (_SEED_SHARE if exact else 0.0, 1.0))
+    Q, ref = _positions(law, path, t, q0, fine_nodes, polish, progress)
     motion = law.motion(Q, ref)
     del ref  # the task rows' references: x_ref and dx_ref are the path's own
     x_ref, dx_ref, _ = path.reference(t)
